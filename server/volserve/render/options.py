@@ -1,0 +1,151 @@
+"""Renderer options of a scene: compositing form, step, shading, clipping, adaptive quality."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Literal
+
+Compositing = Literal["extinction", "alpha", "mip", "minip", "average"]
+COMPOSITING: tuple[str, ...] = ("extinction", "alpha", "mip", "minip", "average")
+RENDERERS: tuple[str, ...] = ("raycast",)
+GRADIENTS: tuple[str, ...] = ("on_the_fly", "precomputed")
+MAX_CLIP_PLANES = 6  # the shader unrolls a fixed-size array; peers (VTK, ParaView) also stop at 6
+
+
+class OptionsError(ValueError):
+    """An invalid renderer option; ``path`` is the JSON pointer relative to ``render``."""
+
+    def __init__(self, message: str, path: str = "") -> None:
+        super().__init__(message)
+        self.path = path
+
+
+@dataclass(frozen=True)
+class Interactive:
+    """Quality while the camera moves: image scale and step (voxels), like ParaView's LOD."""
+
+    scale: float = 0.5
+    step: float = 2.0
+
+
+@dataclass(frozen=True)
+class Material:
+    """Blinn–Phong coefficients used when ``shading`` is on."""
+
+    ambient: float = 0.25
+    diffuse: float = 0.7
+    specular: float = 0.3
+    shininess: float = 32.0
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    renderer: str = "raycast"
+    compositing: str = "extinction"
+    step: float = 0.5
+    shading: bool = False
+    jitter: bool = True
+    seed: int = 0
+    ert: float = 0.002           # stop a ray once its transmittance falls below this
+    skip_empty: bool = True
+    gradients: str = "on_the_fly"
+    clip_planes: tuple[tuple[float, float, float, float], ...] = ()
+    crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    interactive: Interactive = field(default_factory=Interactive)
+    background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    material: Material = field(default_factory=Material)
+
+    def __post_init__(self) -> None:
+        _check(self.renderer in RENDERERS, f"render.renderer must be one of {RENDERERS}", "/renderer")
+        _check(self.compositing in COMPOSITING, f"render.compositing must be one of {COMPOSITING}", "/compositing")
+        _check(self.gradients in GRADIENTS, f"render.gradients must be one of {GRADIENTS}", "/gradients")
+        _check(_finite(self.step) and 0.0 < self.step <= 64.0, "render.step must be in (0, 64] voxels", "/step")
+        _check(_finite(self.ert) and 0.0 <= self.ert < 1.0, "render.ert must be in [0, 1)", "/ert")
+        _check(len(self.clip_planes) <= MAX_CLIP_PLANES, f"at most {MAX_CLIP_PLANES} clip planes", "/clip_planes")
+        for i, p in enumerate(self.clip_planes):
+            _check(len(p) == 4 and all(_finite(c) for c in p) and any(c != 0 for c in p[:3]),
+                   "a clip plane is [nx, ny, nz, d] with a non-zero normal", f"/clip_planes/{i}")
+        if self.crop is not None:
+            lo, hi = self.crop
+            _check(len(lo) == 3 and len(hi) == 3 and all(0.0 <= a < b <= 1.0 for a, b in zip(lo, hi)),
+                   "render.crop needs 0 <= min < max <= 1 per axis", "/crop")
+        _check(_finite(self.interactive.scale) and 0.05 <= self.interactive.scale <= 1.0,
+               "render.interactive.scale must be in [0.05, 1]", "/interactive/scale")
+        _check(_finite(self.interactive.step) and 0.0 < self.interactive.step <= 64.0,
+               "render.interactive.step must be in (0, 64]", "/interactive/step")
+        _check(len(self.background) == 4 and all(_finite(c) and 0 <= c <= 1 for c in self.background),
+               "render.background is RGBA in [0, 1]", "/background")
+
+    @classmethod
+    def from_json(cls, obj: dict) -> "RenderOptions":
+        known = {f.name for f in fields(cls)}
+        for k in obj:
+            _check(k in known, f"unknown render option {k!r}", f"/{k}")
+        kw = dict(obj)
+        if "interactive" in kw:
+            kw["interactive"] = _sub(Interactive, kw["interactive"], "/interactive")
+        if "material" in kw:
+            kw["material"] = _sub(Material, kw["material"], "/material")
+        if "clip_planes" in kw:
+            kw["clip_planes"] = tuple(tuple(float(c) for c in p) for p in kw["clip_planes"])
+        if kw.get("crop") is not None:
+            c = kw["crop"]
+            _check(isinstance(c, dict) and set(c) == {"min", "max"}, "render.crop is {min, max}", "/crop")
+            kw["crop"] = (tuple(map(float, c["min"])), tuple(map(float, c["max"])))
+        if "background" in kw:
+            kw["background"] = tuple(float(c) for c in kw["background"])
+        for name, typ in (("step", float), ("ert", float), ("seed", int)):
+            if name in kw:
+                try:
+                    kw[name] = typ(kw[name])
+                except (TypeError, ValueError):
+                    raise OptionsError(f"render.{name} must be a number", f"/{name}") from None
+        for name in ("shading", "jitter", "skip_empty"):
+            if name in kw:
+                _check(isinstance(kw[name], bool), f"render.{name} must be true or false", f"/{name}")
+        return cls(**kw)
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["clip_planes"] = [list(p) for p in self.clip_planes]
+        d["crop"] = None if self.crop is None else {"min": list(self.crop[0]), "max": list(self.crop[1])}
+        d["background"] = list(self.background)
+        return d
+
+    def merged(self, obj: dict) -> "RenderOptions":
+        """A copy with the given JSON fields replaced; nested objects merge one level deep."""
+        base = self.to_json()
+        for k, v in obj.items():
+            if k in ("interactive", "material") and isinstance(v, dict) and isinstance(base.get(k), dict):
+                base[k] = {**base[k], **v}
+            else:
+                base[k] = v
+        return RenderOptions.from_json(base)
+
+    def for_quality(self, interactive: bool) -> "RenderOptions":
+        """The options actually used for one frame: interactive frames take the coarser step."""
+        if not interactive:
+            return self
+        return replace(self, step=max(self.step, self.interactive.step))
+
+
+def _sub(cls, obj, path):
+    if not isinstance(obj, dict):
+        raise OptionsError(f"render{path.replace('/', '.')} must be an object", path)
+    known = {f.name for f in fields(cls)}
+    for k in obj:
+        _check(k in known, f"unknown option {k!r}", f"{path}/{k}")
+    try:
+        return cls(**{k: float(v) for k, v in obj.items()})
+    except (TypeError, ValueError):
+        raise OptionsError(f"render{path.replace('/', '.')} values must be numbers", path) from None
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check(cond: bool, message: str, path: str) -> None:
+    if not cond:
+        raise OptionsError(message, path)

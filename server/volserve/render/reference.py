@@ -1,0 +1,233 @@
+"""Float64 reference integrator: the ground truth for every error figure.
+
+Same camera rays, same TF table, exact trilinear reconstruction in double precision, same
+compositing forms as ``raycast.frag`` — vectorised over batches of rays. With the scene's
+own step and jitter it reproduces the GL loop sample for sample (an implementation check);
+with a fine step and midpoint samples it converges to the continuous volume rendering
+integral (thesis Eq. 2.19) and is the ground truth for speed-against-error tables.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..volume import Volume
+from .raycast import box_bounds
+from .scene import Scene
+from .transfer import TfTable, reference_step, tf_table
+
+#: Samples per batch: bounds memory at ~ 8 arrays x 8 bytes x this.
+_BATCH_SAMPLES = 2_000_000
+
+
+def pcg_hash(v: np.ndarray) -> np.ndarray:
+    """The PCG hash of rays.glsl in uint32 arithmetic."""
+    v = v.astype(np.uint32)
+    with np.errstate(over="ignore"):
+        state = v * np.uint32(747796405) + np.uint32(2891336453)
+        word = ((state >> ((state >> np.uint32(28)) + np.uint32(4))) ^ state) * np.uint32(277803737)
+        return (word >> np.uint32(22)) ^ word
+
+
+def jitter_offsets(pixels: np.ndarray, width: int, seed: int) -> np.ndarray:
+    """Per-pixel ray start offsets in [0, 1), bit-identical inputs to the shader's hash."""
+    idx = pixels[:, 0].astype(np.uint64) + pixels[:, 1].astype(np.uint64) * np.uint64(width)
+    h = pcg_hash((idx + pcg_hash(np.array([seed & 0xFFFFFFFF], dtype=np.uint32))[0].astype(np.uint64))
+                 .astype(np.uint64) & np.uint64(0xFFFFFFFF))
+    return h.astype(np.float32).astype(np.float64) / 4294967296.0
+
+
+def all_pixels(width: int, height: int) -> np.ndarray:
+    rows, cols = np.mgrid[0:height, 0:width]
+    return np.stack([cols.ravel(), rows.ravel()], axis=1)
+
+
+def sample_pixels(width: int, height: int, count: int, seed: int = 1234) -> np.ndarray:
+    """A seeded random subset of pixels (column, row), for images too big to integrate whole."""
+    rng = np.random.default_rng(seed)
+    flat = rng.choice(width * height, size=min(count, width * height), replace=False)
+    return np.stack([flat % width, flat // width], axis=1)
+
+
+def trilinear(data: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """Exact trilinear interpolation at continuous voxel indices xi[..., (x, y, z)], clamped to the grid."""
+    nz, ny, nx = data.shape
+    n = np.array([nx, ny, nz], dtype=np.float64)
+    xi = np.clip(xi, 0.0, n - 1.0)
+    i0 = np.minimum(np.floor(xi), n - 2).astype(np.intp)
+    f = xi - i0
+    x0, y0, z0 = i0[..., 0], i0[..., 1], i0[..., 2]
+    fx, fy, fz = f[..., 0], f[..., 1], f[..., 2]
+    d = data
+    c00 = d[z0, y0, x0] * (1 - fx) + d[z0, y0, x0 + 1] * fx
+    c10 = d[z0, y0 + 1, x0] * (1 - fx) + d[z0, y0 + 1, x0 + 1] * fx
+    c01 = d[z0 + 1, y0, x0] * (1 - fx) + d[z0 + 1, y0, x0 + 1] * fx
+    c11 = d[z0 + 1, y0 + 1, x0] * (1 - fx) + d[z0 + 1, y0 + 1, x0 + 1] * fx
+    return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+
+
+def _lut(table: TfTable, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linear interpolation in the TF table (as the GL LUT texture filters), clamped at the ends."""
+    lo, hi = table.domain
+    n = table.tau.shape[0]
+    u = np.clip((values - lo) / (hi - lo) * (n - 1), 0.0, n - 1.0)
+    i0 = np.minimum(np.floor(u).astype(np.intp), n - 2)
+    f = u - i0
+    rgb = table.rgba[i0, :3] * (1 - f[..., None]) + table.rgba[i0 + 1, :3] * f[..., None]
+    tau = table.tau[i0] * (1 - f) + table.tau[i0 + 1] * f
+    return rgb, tau
+
+
+def ray_intervals(scene: Scene, volume: Volume, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = box_bounds(volume, scene.render.crop)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dd = np.where(np.abs(d) < 1e-30, 1e-30, d)
+        ta, tb = (lo - o) / dd, (hi - o) / dd
+    t0 = np.minimum(ta, tb).max(axis=1)
+    t1 = np.maximum(ta, tb).min(axis=1)
+    t0 = np.maximum(t0, 0.0)
+    for nx, ny, nz, w in scene.render.clip_planes:
+        n = np.array([nx, ny, nz])
+        nd = d @ n
+        no = o @ n + w
+        par = np.abs(nd) < 1e-30
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tc = -no / nd
+        t0 = np.where(~par & (nd > 0), np.maximum(t0, tc), t0)
+        t1 = np.where(~par & (nd < 0), np.minimum(t1, tc), t1)
+        t1 = np.where(par & (no < 0), -np.inf, t1)
+    return t0, t1
+
+
+def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, step: float | None = None,
+                     jitter: str = "scene", pixels: np.ndarray | None = None,
+                     compositing: str | None = None) -> np.ndarray:
+    """Premultiplied RGBA (float64) for ``pixels`` (N, 2) or the whole image (H, W, 4).
+
+    Args:
+        step: sample distance in voxels (default: the scene's step).
+        jitter: "scene" uses the scene's seeded offsets (sample-for-sample with GL),
+            "midpoint" samples segment midpoints (use with a fine step for ground truth).
+        compositing: override the scene's compositing form.
+    """
+    whole = pixels is None
+    if whole:
+        pixels = all_pixels(width, height)
+    opts = scene.render
+    comp = compositing or opts.compositing
+    table = tf_table(scene.tf, volume)
+    d0 = reference_step(volume)
+    dt = (step if step is not None else opts.step) * d0
+    if jitter == "midpoint":
+        j_all = np.full(len(pixels), 0.5)
+    elif opts.jitter:
+        j_all = jitter_offsets(pixels, width, opts.seed)
+    else:
+        j_all = np.zeros(len(pixels))
+    data = volume.data.astype(np.float64)
+    spacing = np.array(volume.spacing)
+    half_n = (np.array(volume.dims, dtype=np.float64) - 1) / 2
+    o_all, d_all = scene.camera.rays(width, height, pixels)
+    light_dir = -scene.camera.basis(width / height)[1]
+    t0_all, t1_all = ray_intervals(scene, volume, o_all, d_all)
+    out = np.zeros((len(pixels), 4))
+    bg = np.asarray(opts.background, dtype=np.float64)
+    bg = np.array([*(bg[:3] * bg[3]), bg[3]])
+    hit = t1_all > t0_all
+    idx = np.nonzero(hit)[0]
+    out[~hit] = bg
+    if idx.size:
+        kmax_all = np.ceil((t1_all[idx] - t0_all[idx]) / dt).astype(np.int64)
+        order = idx[np.argsort(kmax_all)]
+        start = 0
+        while start < len(order):
+            kmax = int(np.ceil((t1_all[order[start]] - t0_all[order[start]]) / dt))
+            # Grow the batch while it fits the sample budget (rays sorted by length).
+            end = start + 1
+            while end < len(order):
+                k_end = int(np.ceil((t1_all[order[end]] - t0_all[order[end]]) / dt))
+                if (end - start + 1) * max(k_end, 1) > _BATCH_SAMPLES:
+                    break
+                end += 1
+            sel = order[start:end]
+            kmax = max(int(np.ceil((t1_all[sel[-1]] - t0_all[sel[-1]]) / dt)), 1)
+            out[sel] = _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o_all[sel], d_all[sel],
+                                  t0_all[sel], t1_all[sel], j_all[sel], kmax, volume, light_dir)
+            start = end
+        # Background behind the volume, as in the shader.
+        out[idx] = out[idx] + (1.0 - out[idx, 3:4]) * bg
+    return out.reshape(height, width, 4) if whole else out
+
+
+def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j, kmax, volume,
+               light_dir) -> np.ndarray:
+    k = np.arange(kmax, dtype=np.float64)[None, :]
+    seg0 = t0[:, None] + k * dt
+    valid = seg0 < t1[:, None]
+    seg1 = np.minimum(seg0 + dt, t1[:, None])
+    length = np.where(valid, seg1 - seg0, 0.0)
+    ts = np.minimum(t0[:, None] + (k + j[:, None]) * dt, t1[:, None])
+    p = o[:, None, :] + ts[..., None] * d[:, None, :]
+    xi = p / spacing + half_n
+    v = trilinear(data, xi)
+    res = np.zeros((len(o), 4))
+    if comp in ("mip", "minip", "average"):
+        if comp == "mip":
+            val = np.where(valid, v, -np.inf).max(axis=1)
+        elif comp == "minip":
+            val = np.where(valid, v, np.inf).min(axis=1)
+        else:
+            val = (v * length).sum(axis=1) / np.maximum(length.sum(axis=1), 1e-300)
+        rgb, tau = _lut(table, val)
+        a = 1.0 - np.exp(-tau)
+        res[:, :3] = rgb * a[:, None]
+        res[:, 3] = a
+        return res
+    rgb, tau = _lut(table, v)
+    if opts.shading:
+        rgb = _shade(data, xi, rgb, d, opts, spacing, volume, light_dir)
+    tau_len = np.where(valid, tau * length / d0, 0.0)
+    if comp == "extinction":
+        depth_before = np.cumsum(tau_len, axis=1) - tau_len
+        w = np.exp(-depth_before) * -np.expm1(-tau_len)
+        res[:, :3] = (w[..., None] * rgb).sum(axis=1)
+        res[:, 3] = -np.expm1(-tau_len.sum(axis=1))
+    elif comp == "alpha":
+        a = np.minimum(tau_len, 1.0)
+        trans = np.cumprod(1.0 - a, axis=1)
+        before = np.concatenate([np.ones((len(o), 1)), trans[:, :-1]], axis=1)
+        res[:, :3] = ((before * a)[..., None] * rgb).sum(axis=1)
+        res[:, 3] = 1.0 - trans[:, -1]
+    else:
+        raise ValueError(f"unknown compositing {comp!r}")
+    return res
+
+
+def _shade(data, xi, rgb, d, opts, spacing, volume, light_dir) -> np.ndarray:
+    """Blinn–Phong with central differences of the trilinear field, as shading.glsl."""
+    from .volume_texture import value_mapping
+    a, _ = value_mapping(volume)
+    g = np.empty(xi.shape)
+    for axis in range(3):
+        e = np.zeros(3)
+        e[axis] = 1.0
+        g[..., axis] = (trilinear(data, xi + e) - trilinear(data, xi - e)) / (2.0 * spacing[axis]) / a
+    length = np.linalg.norm(g, axis=-1)
+    n = -g / np.maximum(length, 1e-300)[..., None]
+    light = light_dir[None, None, :]  # headlight: towards the eye along the view axis
+    h = light - d[:, None, :]
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    m = opts.material
+    diff = np.abs((n * light).sum(-1))
+    spec = np.abs((n * h).sum(-1)) ** m.shininess
+    shaded = rgb * (m.ambient + m.diffuse * diff)[..., None] + (m.specular * spec)[..., None]
+    return np.where((length < 1e-8)[..., None], rgb, shaded)
+
+
+def error_metrics(image: np.ndarray, reference: np.ndarray) -> dict:
+    """RMSE, max abs error and PSNR (peak 1) on premultiplied RGBA."""
+    diff = np.asarray(image, dtype=np.float64) - np.asarray(reference, dtype=np.float64)
+    mse = float(np.mean(diff ** 2))
+    rmse = mse ** 0.5
+    return {"rmse": rmse, "max_abs": float(np.abs(diff).max()) if diff.size else 0.0,
+            "psnr": float("inf") if mse == 0 else float(10 * np.log10(1.0 / mse))}

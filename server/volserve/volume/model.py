@@ -1,0 +1,117 @@
+"""The in-memory volume: a C-order (Z, Y, X) scalar array plus physical spacing."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: dtypes a volume may hold; everything else is converted by the readers.
+SUPPORTED_DTYPES = (np.dtype("u1"), np.dtype("u2"), np.dtype("i2"), np.dtype("f4"))
+
+_versions = itertools.count(1)
+
+
+class VolumeError(ValueError):
+    """A volume could not be read or built; the message names the file and the problem."""
+
+
+@dataclass(eq=False)
+class Volume:
+    """A scalar field sampled on a regular grid.
+
+    ``data`` is C-order with shape (Z, Y, X): X varies fastest, as in raw files.
+    ``spacing`` is the physical size of one voxel along (X, Y, Z). Float volumes
+    never hold NaN or Inf: readers replace them (see :func:`sanitize`) so every
+    renderer and the histogram see finite values.
+    """
+
+    data: np.ndarray
+    spacing: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    name: str = "volume"
+    source: str | None = None
+    #: Non-finite voxels replaced at load (0 for integer data).
+    nonfinite_replaced: int = 0
+    #: Bumped only by :meth:`replace_data`: resources key on it.
+    version: int = field(default_factory=lambda: next(_versions))
+
+    def __post_init__(self) -> None:
+        if self.data.ndim != 3:
+            raise VolumeError(f"{self.name}: expected a 3D array, got shape {self.data.shape}")
+        if self.data.dtype not in SUPPORTED_DTYPES:
+            raise VolumeError(f"{self.name}: unsupported dtype {self.data.dtype}; use u1, u2, i2 or f4")
+        if min(self.data.shape) < 2:
+            raise VolumeError(f"{self.name}: every dimension needs at least 2 voxels, got {self.dims}")
+        sp = tuple(float(s) for s in self.spacing)
+        if len(sp) != 3 or not all(np.isfinite(s) and s > 0 for s in sp):
+            raise VolumeError(f"{self.name}: spacing must be three positive finite numbers, got {self.spacing}")
+        self.spacing = sp  # type: ignore[assignment]
+        self.data = np.ascontiguousarray(self.data)
+        if self.data.dtype.kind == "f" and self.nonfinite_replaced == 0:
+            self.data, self.nonfinite_replaced = sanitize(self.data)
+        self._range: tuple[float, float] | None = None
+
+    @property
+    def dims(self) -> tuple[int, int, int]:
+        """Grid size as (X, Y, Z)."""
+        z, y, x = self.data.shape
+        return (x, y, z)
+
+    @property
+    def extent(self) -> np.ndarray:
+        """Physical size of the box spanned by the voxel centres, along (X, Y, Z)."""
+        return (np.array(self.dims, dtype=np.float64) - 1.0) * np.array(self.spacing)
+
+    @property
+    def value_range(self) -> tuple[float, float]:
+        """(min, max) of the voxel values; cached because volumes are immutable between versions."""
+        if self._range is None:
+            self._range = (float(self.data.min()), float(self.data.max()))
+        return self._range
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.data.nbytes)
+
+    def replace_data(self, data: np.ndarray) -> None:
+        """Swap the voxels in place (e.g. after an upload); the one place the version is bumped."""
+        self.data = np.ascontiguousarray(data)
+        self.__post_init__()
+        self.version = next(_versions)
+
+    def describe(self) -> dict:
+        """JSON-ready summary used by ``volume.info``."""
+        lo, hi = self.value_range
+        return {
+            "name": self.name,
+            "dims": list(self.dims),
+            "dtype": self.data.dtype.str.lstrip("<>|="),
+            "spacing": list(self.spacing),
+            "value_range": [lo, hi],
+            "bytes": self.nbytes,
+            "nonfinite_replaced": self.nonfinite_replaced,
+        }
+
+
+def sanitize(data: np.ndarray) -> tuple[np.ndarray, int]:
+    """Replace NaN by the finite minimum and ±Inf by the finite max/min.
+
+    Why: a single NaN poisons trilinear filtering, min-max bricks and the
+    histogram; replacing it by the minimum keeps it "empty" under typical TFs.
+    An all-non-finite volume becomes zeros.
+    """
+    finite = np.isfinite(data)
+    bad = int(data.size - np.count_nonzero(finite))
+    if bad == 0:
+        return data, 0
+    out = data.copy()
+    if not finite.any():
+        out[...] = 0
+        return out, bad
+    lo = data[finite].min()
+    hi = data[finite].max()
+    out[np.isnan(out)] = lo
+    out[np.isposinf(out)] = hi
+    out[np.isneginf(out)] = lo
+    return out, bad

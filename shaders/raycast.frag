@@ -1,0 +1,146 @@
+// GPU ray casting (thesis 2.4) compositing by exponential extinction (Eq. 2.28), alpha blending (Eq. 2.26), MIP/MinIP/average.
+#version 430 core
+// @defines: COMPOSITING_EXTINCTION COMPOSITING_ALPHA COMPOSITING_MIP COMPOSITING_MINIP COMPOSITING_AVERAGE SHADING GRADIENT_PRECOMPUTED SKIP_EMPTY N_CLIP_PLANES FLOOR
+//
+// Contract (render/raycast.py sets these): the volume texture holds s in [0,1] (or raw floats);
+// LUT coordinate = s * u_lut_scale + u_lut_offset; the LUT stores (r, g, b, tau*D0), i.e. the
+// extinction over one reference step D0 derived from the TF opacity, tau = -ln(1 - alpha)/D0.
+// World space is the volume's physical space centred on the volume; tc = p * u_inv_extent + 0.5.
+
+#ifndef N_CLIP_PLANES
+#define N_CLIP_PLANES 0
+#endif
+
+in vec2 v_ndc;
+out vec4 frag;
+
+uniform sampler3D u_volume;
+uniform sampler2D u_lut;        // n x 1
+uniform float u_lut_scale;
+uniform float u_lut_offset;
+uniform vec3 u_inv_extent;      // 1 / (dims * spacing)
+uniform vec3 u_box_lo;          // entry box (volume box intersected with the crop box), world
+uniform vec3 u_box_hi;
+uniform float u_step;           // sample distance, world units
+uniform float u_inv_ref_step;   // 1 / D0 (D0 = one voxel of the smallest spacing)
+uniform float u_ert;            // early ray termination: stop when transmittance < u_ert
+uniform uint u_seed;
+uniform float u_jitter;         // 1: jittered ray start, 0: sample at segment starts
+uniform vec4 u_background;      // premultiplied
+uniform int u_max_steps;
+
+#include "include/rays.glsl"
+#ifdef SHADING
+#include "include/shading.glsl"
+#endif
+
+#ifdef SKIP_EMPTY
+uniform sampler3D u_empty;      // EmptySpaceMap: 1 where the TF is transparent over a brick's value range
+uniform vec3 u_dims;            // voxels per axis
+uniform vec3 u_spacing;
+uniform float u_brick;          // voxels per brick edge
+uniform ivec3 u_brick_dims;
+#endif
+
+vec4 lut(float s) { return texture(u_lut, vec2(s * u_lut_scale + u_lut_offset, 0.5)); }
+
+void main() {
+    vec3 o, d;
+    primary_ray(o, d);
+    vec3 invd = safe_inverse(d);
+    vec2 t = box_interval(o, invd, u_box_lo, u_box_hi);
+    t.x = max(t.x, 0.0);  // camera inside the volume: start at the eye
+#if N_CLIP_PLANES > 0
+    t = clip_interval(o, d, t);
+#endif
+    if (t.y <= t.x) { frag = u_background; return; }
+
+    uvec2 px = uvec2(gl_FragCoord.xy);
+    uint row = uint(u_size.y) - 1u - px.y;  // row 0 at the top, as in the reference
+    float j = u_jitter * float(pcg_hash(px.x + row * uint(u_size.x) + pcg_hash(u_seed))) * (1.0 / 4294967296.0);
+
+#if defined(FLOOR)
+    // Cost floor: the same loop doing only the texture fetches.
+    float acc = 0.0;
+    for (int k = 0; k < u_max_steps; ++k) {
+        float seg0 = t.x + float(k) * u_step;
+        if (seg0 >= t.y) break;
+        float ts = min(t.x + (float(k) + j) * u_step, t.y);
+        acc += texture(u_volume, (o + ts * d) * u_inv_extent + 0.5).r;
+    }
+    frag = vec4(acc * 1e-30);
+#elif defined(COMPOSITING_MIP) || defined(COMPOSITING_MINIP) || defined(COMPOSITING_AVERAGE)
+    float vmax = -1e30, vmin = 1e30, vsum = 0.0, lsum = 0.0;
+    for (int k = 0; k < u_max_steps; ++k) {
+        float seg0 = t.x + float(k) * u_step;
+        if (seg0 >= t.y) break;
+        float seg1 = min(seg0 + u_step, t.y);
+        float ts = min(t.x + (float(k) + j) * u_step, t.y);
+        float s = texture(u_volume, (o + ts * d) * u_inv_extent + 0.5).r;
+        vmax = max(vmax, s); vmin = min(vmin, s);
+        vsum += s * (seg1 - seg0); lsum += seg1 - seg0;
+    }
+#if defined(COMPOSITING_MIP)
+    float v = vmax;
+#elif defined(COMPOSITING_MINIP)
+    float v = vmin;
+#else
+    float v = vsum / max(lsum, 1e-30);
+#endif
+    vec4 c = lut(v);
+    float a = 1.0 - exp(-c.a);  // back to the TF opacity of one reference step
+    vec4 res = vec4(c.rgb * a, a);
+    frag = res + (1.0 - res.a) * u_background;
+#else
+    vec3 color = vec3(0.0);
+    float T = 1.0;        // transmittance to the eye
+#ifdef COMPOSITING_EXTINCTION
+    float depth = 0.0;    // optical depth: the order-independent sum of Eq. 2.28
+#endif
+    int k = 0;
+    for (int it = 0; it < u_max_steps; ++it) {
+        float seg0 = t.x + float(k) * u_step;
+        if (seg0 >= t.y || T < u_ert) break;
+        float ts = min(t.x + (float(k) + j) * u_step, t.y);
+        vec3 p = o + ts * d;
+        vec3 tc = p * u_inv_extent + 0.5;
+#ifdef SKIP_EMPTY
+        vec3 xi = tc * u_dims - 0.5;                       // continuous voxel index
+        ivec3 b = clamp(ivec3(floor(xi / u_brick)), ivec3(0), u_brick_dims - 1);
+        if (texelFetch(u_empty, b, 0).r > 0.5) {
+            // Jump to the first sample past this brick; skipped samples have tau = 0 exactly,
+            // so the result equals the unskipped loop.
+            vec3 half_n = 0.5 * (u_dims - 1.0);
+            vec3 lo = (vec3(b) * u_brick - half_n) * u_spacing;
+            vec3 hi = (vec3(b + 1) * u_brick - half_n) * u_spacing;
+            float tb = box_interval(o, invd, lo, hi).y;
+            k = max(k + 1, int(ceil((tb - t.x) / u_step - j)));
+            continue;
+        }
+#endif
+        float seg1 = min(seg0 + u_step, t.y);
+        float len = seg1 - seg0;
+        vec4 c = lut(texture(u_volume, tc).r);
+        float tau_len = c.a * u_inv_ref_step * len;      // tau(t_i) * dt
+        if (tau_len > 0.0) {
+            vec3 rgb = c.rgb;
+#ifdef SHADING
+            rgb = shade(rgb, tc, d);
+#endif
+#ifdef COMPOSITING_EXTINCTION
+            // Segment of constant tau and C: emission (1 - e^{-tau dt}) C, seen through e^{-depth}.
+            color += T * (1.0 - exp(-tau_len)) * rgb;
+            depth += tau_len;
+            T = exp(-depth);
+#else
+            // First-order Taylor, alpha_i = tau_i dt (Eq. 2.25), front-to-back over operator.
+            float a = min(tau_len, 1.0);
+            color += T * a * rgb;
+            T *= 1.0 - a;
+#endif
+        }
+        k++;
+    }
+    frag = vec4(color, 1.0 - T) + T * u_background;
+#endif
+}
