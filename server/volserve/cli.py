@@ -1,0 +1,139 @@
+"""The ``volserve`` command: serve, render, bench."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def _json_arg(text: str | None):
+    """A JSON object given inline, as @file, or as a file path."""
+    if text is None:
+        return None
+    if text.startswith("@"):
+        text = Path(text[1:]).read_text()
+    elif Path(text).is_file():
+        text = Path(text).read_text()
+    return json.loads(text)
+
+
+def volume_from_arg(arg: str):
+    """``PATH`` or ``synthetic:KIND[:SIZE]`` → Volume."""
+    if arg.startswith("synthetic:"):
+        from .volume.synthetic import make_synthetic
+        parts = arg.split(":")
+        spec = {"kind": parts[1]}
+        if len(parts) > 2:
+            spec["size"] = int(parts[2])
+        return make_synthetic(spec)
+    from .volume.readers import open_volume
+    return open_volume(Path(arg))
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, _, h = text.lower().partition("x")
+    return int(w), int(h or w)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from .render.camera import Camera, framing_camera
+    from .render.encode import write_image
+    from .render.renderer import Renderer
+    from .render.scene import Scene
+
+    vol = volume_from_arg(args.volume)
+    w, h = _size(args.size)
+    cam = framing_camera(vol.extent, projection="orthographic" if args.ortho else "perspective")
+    parts: dict = {"render": {}}
+    cam_json = _json_arg(args.camera)
+    if cam_json:
+        cam = cam.merged(cam_json)
+    if args.azimuth or args.elevation:
+        cam = cam.orbit(args.azimuth, args.elevation)
+    if args.tf:
+        parts["tf"] = {"preset": args.tf} if not (args.tf.startswith(("{", "@")) or Path(args.tf).is_file()) \
+            else _json_arg(args.tf)
+    for key in ("compositing", "step"):
+        if getattr(args, key) is not None:
+            parts["render"][key] = getattr(args, key)
+    if args.shading:
+        parts["render"]["shading"] = True
+    if "tf" in parts and "preset" in parts["tf"]:
+        from .tf.presets import preset_for
+        preset = preset_for(parts["tf"]["preset"])
+        parts["render"] = {**preset.render, **parts["render"]}
+    scene = Scene.from_json(parts, default_camera=cam)
+    img = Renderer().render(scene, vol, w, h)
+    write_image(Path(args.output), img)
+    print(f"{args.output}: {w}x{h} {vol.name} {vol.dims} {scene.render.compositing} step {scene.render.step}")
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from .net.gateway import run_server
+    return run_server(host=args.host, port=args.port, data_dir=Path(args.data_dir) if args.data_dir else None,
+                      state_dir=Path(args.state_dir), token=args.token, config=args.config) or 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.what == "render":
+        from .bench.render import main as bench_render
+        return bench_render(args)
+    from .bench.serve import main as bench_serve
+    return bench_serve(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="volserve", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("serve", help="run the websocket render server")
+    s.add_argument("--host", default="127.0.0.1")
+    s.add_argument("--port", type=int, default=8765)
+    s.add_argument("--data-dir", default=os.environ.get("VOLSERVE_DATA_DIR"))
+    s.add_argument("--state-dir", default=os.environ.get("VOLSERVE_STATE_DIR", "state"))
+    s.add_argument("--token", default=os.environ.get("VOLSERVE_TOKEN"))
+    s.add_argument("--config", default=None, help="TOML/JSON file overriding limits")
+    s.set_defaults(fn=cmd_serve)
+
+    r = sub.add_parser("render", help="render one image without a server")
+    r.add_argument("volume", help="dataset path or synthetic:KIND[:SIZE]")
+    r.add_argument("-o", "--output", required=True, help="image file (.png .jpg .exr)")
+    r.add_argument("--size", default="512x512")
+    r.add_argument("--camera", help="camera JSON (inline, @file or path), merged over the framing camera")
+    r.add_argument("--azimuth", type=float, default=0.0)
+    r.add_argument("--elevation", type=float, default=0.0)
+    r.add_argument("--ortho", action="store_true")
+    r.add_argument("--tf", help="preset name, TF JSON inline, @file or path")
+    r.add_argument("--compositing", choices=["extinction", "alpha", "mip", "minip", "average"])
+    r.add_argument("--step", type=float)
+    r.add_argument("--shading", action="store_true")
+    r.set_defaults(fn=cmd_render)
+
+    b = sub.add_parser("bench", help="benchmarks: speed against error")
+    b.add_argument("what", choices=["render", "serve"])
+    b.add_argument("--json", action="store_true", help="JSON Lines output")
+    b.add_argument("--dataset", action="append", help="path or synthetic:KIND[:SIZE] (repeatable)")
+    b.add_argument("--sizes", default="256,512")
+    b.add_argument("--steps", default="0.5,1,2")
+    b.add_argument("--compositing", default="extinction")
+    b.add_argument("--repeat", type=int, default=5)
+    b.add_argument("--ref-pixels", type=int, default=2048, help="pixels sampled for the float64 reference")
+    b.add_argument("--no-vtk", action="store_true")
+    b.add_argument("--clients", type=int, default=4)
+    b.add_argument("--seconds", type=float, default=10.0)
+    b.add_argument("--url", default=None, help="bench serve: an existing server (else one is started)")
+    b.set_defaults(fn=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.fn(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

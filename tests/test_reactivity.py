@@ -1,0 +1,79 @@
+"""Which resources and programs each scene edit rebuilds (DESIGN.md: model only what a scene needs)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from volserve.render.camera import framing_camera
+from volserve.render.plan import make_plan
+from volserve.render.renderer import Renderer
+from volserve.render.scene import Scene
+from volserve.volume.synthetic import make_synthetic
+
+
+def _delta(before: dict, after: dict) -> dict:
+    return {k: after.get(k, 0) - before.get(k, 0) for k in set(after) | set(before) if after.get(k, 0) != before.get(k, 0)}
+
+
+def test_edits_rebuild_only_what_they_invalidate():
+    r = Renderer()
+    vol = make_synthetic({"kind": "phantom", "size": 32})
+    sc = Scene.from_json({"tf": {"preset": "ramp-grayscale"}}, default_camera=framing_camera(vol.extent))
+    r.render(sc, vol, 32, 32)
+    first = dict(r.cache.builds)
+    assert first["volume_texture"] == 1 and first["program"] == 1
+    assert first["minmax_bricks"] == 1 and first["empty_space_map"] == 1
+
+    def step(edit: dict) -> dict:
+        before = dict(r.cache.builds)
+        sc.update(edit)
+        r.render(sc, vol, 32, 32)
+        return _delta(before, dict(r.cache.builds))
+
+    # Orbiting rebuilds nothing but the frame.
+    assert step({"camera": sc.camera.orbit(30, 10).to_json()}) == {}
+    # A TF edit rebuilds the TF table, its LUT and the empty-space map, not the volume or bricks.
+    tf = sc.tf.to_json()
+    tf["opacity_scale"] = 0.5
+    assert step({"tf": tf}) == {"tf_table": 1, "tf_lut": 1, "empty_space_map": 1}
+    # A new step is a uniform: no recompile.
+    assert step({"render": {"step": 1.0}}) == {}
+    # Shading is a compile-time feature: one new program, no new data.
+    assert step({"render": {"shading": True}}) == {"program": 1}
+    # Precomputed gradients add exactly the gradient field (and its program variant).
+    assert step({"render": {"gradients": "precomputed"}}) == {"program": 1, "gradient_field": 1}
+    # Going back reuses the cached program.
+    assert step({"render": {"shading": False, "gradients": "on_the_fly"}}) == {}
+    # An update equal to the current state changes no version.
+    v = dict(sc.versions)
+    assert sc.update({"camera": sc.camera.to_json()}) == set() and sc.versions == v
+
+
+def test_plan_requires_only_what_the_scene_uses():
+    vol = make_synthetic({"kind": "sphere", "size": 16})
+    sc = Scene.from_json({"render": {"compositing": "mip"}}, default_camera=framing_camera(vol.extent))
+    p = make_plan(sc, 64, 64)
+    assert p.resources == {"volume_texture", "tf_lut"}
+    assert ("COMPOSITING_MIP", True) in p.passes[0].defines
+    sc.update({"render": {"compositing": "extinction", "shading": True}})
+    p = make_plan(sc, 64, 64)
+    assert p.resources == {"volume_texture", "tf_lut", "minmax_bricks", "empty_space_map"}
+    assert dict(p.passes[0].defines).get("SHADING") is True
+    sc.update({"render": {"interactive": {"scale": 0.25, "step": 3.0}}})
+    pi = make_plan(sc, 64, 64, interactive=True)
+    assert (pi.width, pi.height, pi.step) == (16, 16, 3.0)
+    assert make_plan(sc, 64, 64, floor=True).resources == {"volume_texture"}
+
+
+def test_scene_json_round_trip_and_bad_update_is_atomic():
+    import pytest
+    from volserve.render.scene import SceneError
+    sc = Scene.from_json({"camera": {"position": [1, 2, 3], "projection": "orthographic", "height": 2.5},
+                          "tf": {"preset": "ct-bone"}, "render": {"compositing": "alpha", "clip_planes": [[1, 0, 0, 0]]}})
+    again = Scene.from_json(sc.to_json())
+    assert again.to_json() == sc.to_json()
+    before = sc.to_json()
+    with pytest.raises(SceneError) as e:
+        sc.update({"camera": {"fov": 10}, "render": {"step": -1}})
+    assert e.value.path == "/render/step"
+    assert sc.to_json() == before

@@ -1,0 +1,225 @@
+"""The GL ray caster against the float64 reference integrator and closed forms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from volserve.render.camera import Camera
+from volserve.render.reference import error_metrics, render_reference
+from volserve.render.scene import Scene
+from volserve.volume import Volume
+from volserve.volume.synthetic import make_synthetic
+
+W = H = 48
+
+
+def ball(n=40, dtype="f4", spacing=(1.0, 1.0, 1.0), scale=1.0) -> Volume:
+    """A smooth radial bump: a field with every value from 0 to scale."""
+    z, y, x = np.mgrid[0:n, 0:n, 0:n].astype(np.float64)
+    c = (n - 1) / 2
+    r = np.sqrt((x - c) ** 2 + (y - c) ** 2 + (z - c) ** 2) / c
+    return Volume((np.clip(1 - r, 0, 1) * scale).astype(dtype), spacing=spacing, name="ball")
+
+
+def ramp_tf(lo, hi, a=0.4):
+    return {"points": [{"x": lo, "rgba": [0.1, 0.2, 0.9, 0.0]},
+                       {"x": lo + 0.45 * (hi - lo), "rgba": [0.9, 0.5, 0.1, 0.05]},
+                       {"x": lo + 0.55 * (hi - lo), "rgba": [1.0, 0.9, 0.3, a]},
+                       {"x": hi, "rgba": [1.0, 1.0, 1.0, a]}], "domain": [lo, hi]}
+
+
+def cam(vol: Volume, projection="perspective", direction=(0.3, 0.4, 1.0)) -> Camera:
+    from volserve.render.camera import framing_camera
+    return framing_camera(vol.extent, projection=projection, direction=direction)
+
+
+def scene(vol, tf, projection="perspective", **render) -> Scene:
+    render.setdefault("ert", 0.0)
+    return Scene.from_json({"tf": tf, "render": render}, default_camera=cam(vol, projection))
+
+
+@pytest.mark.parametrize("compositing", ["extinction", "alpha", "mip", "minip", "average"])
+@pytest.mark.parametrize("projection", ["perspective", "orthographic"])
+def test_gl_matches_reference_same_samples(renderer, compositing, projection):
+    """Same step and jitter: GL float32 vs float64 differ only by rounding and filtering."""
+    vol = ball()
+    tf = ramp_tf(0.0, 1.0)
+    if compositing == "minip":  # the minimum along every ray is 0: make 0 visible
+        tf["points"][0]["rgba"] = [0.2, 0.3, 0.9, 0.5]
+    sc = scene(vol, tf, projection, compositing=compositing, step=0.7, jitter=True, seed=3)
+    img = renderer.render(sc, vol, W, H)
+    ref = render_reference(sc, vol, W, H)
+    m = error_metrics(img, ref)
+    assert np.isfinite(img).all()
+    assert ref[..., 3].max() > (0.02 if compositing == "average" else 0.1), "the scene must show something"
+    assert m["max_abs"] < 2e-3 and m["rmse"] < 1e-4, m
+
+
+@pytest.mark.parametrize("dtype,scale", [("u1", 255), ("u2", 4000), ("i2", 3000), ("f4", 1.0)])
+def test_dtypes_and_anisotropic_spacing(renderer, dtype, scale):
+    vol = ball(n=32, dtype=dtype, spacing=(1.0, 1.6, 2.5), scale=scale)
+    sc = scene(vol, ramp_tf(0.0, float(scale)), shading=True, step=0.5)
+    img = renderer.render(sc, vol, W, H)
+    ref = render_reference(sc, vol, W, H)
+    m = error_metrics(img, ref)
+    assert m["max_abs"] < 5e-3 and m["rmse"] < 3e-4, m
+
+
+def test_extinction_converges_to_ground_truth(renderer):
+    """Against the fine-step integral the error shrinks with the step, and extinction beats alpha."""
+    vol = make_synthetic({"kind": "marschner_lobb"})
+    tf = ramp_tf(0.0, 1.0, a=0.2)
+    errs = {}
+    gt = render_reference(scene(vol, tf, step=0.5), vol, W, H, step=1 / 16, jitter="midpoint")
+    for comp in ("extinction", "alpha"):
+        for step in (2.0, 1.0, 0.5):
+            img = renderer.render(scene(vol, tf, compositing=comp, step=step, jitter=False), vol, W, H)
+            errs[comp, step] = error_metrics(img, gt)["rmse"]
+    assert errs["extinction", 0.5] < errs["extinction", 1.0] < errs["extinction", 2.0]
+    assert errs["extinction", 0.5] < 5e-3
+    assert errs["extinction", 2.0] < errs["alpha", 2.0]
+
+
+def _homogeneous(n=33, spacing=(1.0, 1.0, 1.0)) -> Volume:
+    return Volume(np.full((n, n, n), 0.5, np.float32), spacing=spacing, name="const")
+
+
+def _chord(o, d, lo, hi):
+    with np.errstate(divide="ignore"):
+        ta, tb = (lo - o) / d, (hi - o) / d
+    t0 = np.maximum(np.minimum(ta, tb).max(1), 0)
+    t1 = np.maximum(ta, tb).min(1)
+    return np.maximum(t1 - t0, 0)
+
+
+@pytest.mark.parametrize("direction", [(0, 0, 1), (0.3, 0.5, 1.0)])
+def test_homogeneous_slab_closed_form(renderer, direction):
+    """A slab of homogeneous medium (crop box) seen orthographically: alpha = 1 - exp(-tau L)."""
+    vol = _homogeneous()
+    a0 = 0.08  # opacity of one voxel
+    tf = {"points": [{"x": 0.0, "rgba": [1, 0.5, 0.25, a0]}, {"x": 1.0, "rgba": [1, 0.5, 0.25, a0]}],
+          "domain": [0, 1]}
+    c = Camera(position=tuple(60 * np.asarray(direction) / np.linalg.norm(direction)), target=(0, 0, 0),
+               up=(0, 1, 0), projection="orthographic", height=40)
+    crop = {"min": [0.0, 0.0, 0.3], "max": [1.0, 1.0, 0.7]}
+    sc = Scene.from_json({"tf": tf, "render": {"crop": crop, "ert": 0.0, "step": 0.75}}, default_camera=c)
+    img = renderer.render(sc, vol, W, H)
+    o, d = c.rays(W, H)
+    half = vol.extent / 2
+    L = _chord(o, d, np.array([-half[0], -half[1], -half[2] + 0.3 * 2 * half[2]]),
+               np.array([half[0], half[1], -half[2] + 0.7 * 2 * half[2]])).reshape(H, W)
+    tau = -math.log(1 - a0)
+    expect = 1 - np.exp(-tau * L)
+    assert expect.max() > 0.5
+    np.testing.assert_allclose(img[..., 3], expect, atol=2e-5)
+    np.testing.assert_allclose(img[..., 1], 0.5 * expect, atol=2e-5)
+
+
+def test_homogeneous_sphere_closed_form(renderer):
+    """A homogeneous ball (distance field + step TF), orthographic: alpha = 1 - exp(-tau 2 sqrt(R^2 - rho^2))."""
+    n, R = 41, 14.0
+    z, y, x = np.mgrid[0:n, 0:n, 0:n].astype(np.float64)
+    c = (n - 1) / 2
+    dist = np.sqrt((x - c) ** 2 + (y - c) ** 2 + (z - c) ** 2).astype(np.float32)
+    vol = Volume(dist, name="distance")
+    a0 = 0.1
+    tf = {"points": [{"x": 0.0, "rgba": [1, 1, 1, a0]}, {"x": R, "rgba": [1, 1, 1, a0]},
+                     {"x": R + 1e-3, "rgba": [1, 1, 1, 0]}, {"x": 40.0, "rgba": [1, 1, 1, 0]}], "domain": [0, 40]}
+    cm = Camera(position=(0, 0, 80), target=(0, 0, 0), up=(0, 1, 0), projection="orthographic", height=36)
+    step = 1 / 16
+    sc = Scene.from_json({"tf": tf, "render": {"step": step, "ert": 0.0, "skip_empty": True}}, default_camera=cm)
+    img = renderer.render(sc, vol, W, H)
+    o, _ = cm.rays(W, H)
+    rho2 = (o[:, 0] ** 2 + o[:, 1] ** 2).reshape(H, W)
+    L = 2 * np.sqrt(np.maximum(R * R - rho2, 0))
+    tau = -math.log(1 - a0)
+    expect = 1 - np.exp(-tau * L)
+    err = np.abs(img[..., 3] - expect)
+    # Point samples find each boundary crossing to within one step: |error| <= 2 tau step.
+    # Near the silhouette the chord is ill-conditioned (dL/dR -> inf) and trilinear
+    # reconstruction of the distance field (error ~0.03 voxel in R) dominates, so the bound
+    # is asserted inside 0.9 R and only the mean over the whole image.
+    inner = rho2 < (0.9 * R) ** 2
+    assert err[inner].max() <= 2 * tau * step + 2e-3, err[inner].max()
+    assert err.mean() < 2e-3
+
+
+def test_alpha_to_one_stays_finite(renderer):
+    vol = ball()
+    tf = {"points": [{"x": 0.0, "rgba": [1, 1, 1, 1.0]}, {"x": 1.0, "rgba": [1, 0, 0, 1.0]}], "domain": [0, 1]}
+    for comp in ("extinction", "alpha"):
+        sc = scene(vol, tf, compositing=comp, step=0.05)
+        img = renderer.render(sc, vol, W, H)
+        assert np.isfinite(img).all()
+        ref = render_reference(sc, vol, W, H)
+        assert error_metrics(img, ref)["max_abs"] < 2e-3
+        opaque = ref[..., 3] > 0.999
+        assert opaque.sum() > 100 and img[..., 3][opaque].min() > 0.998
+
+
+@pytest.mark.parametrize("step", [0.02, 16.0])
+def test_extreme_steps(renderer, step):
+    vol = ball()
+    sc = scene(vol, ramp_tf(0.0, 1.0), step=step)
+    img = renderer.render(sc, vol, 32, 32)
+    ref = render_reference(sc, vol, 32, 32)
+    assert np.isfinite(img).all()
+    assert error_metrics(img, ref)["max_abs"] < 3e-3
+
+
+def test_constant_and_empty_volumes(renderer):
+    const = _homogeneous(n=16)
+    sc = scene(const, ramp_tf(0.0, 1.0))
+    img = renderer.render(sc, const, 32, 32)
+    assert np.isfinite(img).all()
+    np.testing.assert_allclose(img, render_reference(sc, const, 32, 32), atol=2e-4)
+    empty = Volume(np.zeros((16, 16, 16), np.float32))
+    sc = scene(empty, {"points": [{"x": 0.0, "rgba": [1, 1, 1, 0]}, {"x": 0.2, "rgba": [1, 1, 1, 0]},
+                                  {"x": 1.0, "rgba": [1, 1, 1, 1]}]})
+    img = renderer.render(sc, empty, 32, 32)
+    assert np.isfinite(img).all() and np.abs(img).max() == 0.0
+
+
+def test_nan_and_inf_in_float_volume(renderer):
+    data = ball().data.copy()
+    data[5:9, 5:9, 5:9] = np.nan
+    data[20, 20, 20] = np.inf
+    data[21, 20, 20] = -np.inf
+    vol = Volume(data)
+    assert vol.nonfinite_replaced == 4 * 4 * 4 + 2
+    assert np.isfinite(vol.data).all()
+    img = renderer.render(scene(vol, ramp_tf(0.0, 1.0)), vol, 32, 32)
+    assert np.isfinite(img).all()
+
+
+def test_empty_space_skipping_is_exact(renderer):
+    """Skipping bricks the TF makes transparent changes no pixel."""
+    vol = make_synthetic({"kind": "phantom", "size": 64})
+    lo, hi = vol.value_range
+    tf = {"points": [{"x": lo, "rgba": [0, 0, 0, 0]}, {"x": lo + 0.3 * (hi - lo), "rgba": [0, 0, 0, 0]},
+                     {"x": lo + 0.35 * (hi - lo), "rgba": [1, 0.6, 0.2, 0.3]}, {"x": hi, "rgba": [1, 1, 1, 0.5]}]}
+    a = renderer.render(scene(vol, tf, skip_empty=True), vol, W, H)
+    b = renderer.render(scene(vol, tf, skip_empty=False), vol, W, H)
+    assert a[..., 3].max() > 0.2
+    np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+def test_clip_planes_and_crop_match_reference(renderer):
+    vol = ball()
+    sc = scene(vol, ramp_tf(0.0, 1.0), clip_planes=[[1, 0, 0, 2.0], [0, -1, 1, 3.0]],
+               crop={"min": [0.1, 0.0, 0.2], "max": [1.0, 0.8, 1.0]})
+    img = renderer.render(sc, vol, W, H)
+    ref = render_reference(sc, vol, W, H)
+    full = renderer.render(scene(vol, ramp_tf(0.0, 1.0)), vol, W, H)
+    assert error_metrics(img, ref)["max_abs"] < 2e-3
+    assert np.abs(img - full).max() > 0.05, "clipping must change the image"
+
+
+def test_precomputed_gradients_close_to_on_the_fly(renderer):
+    vol = ball(n=32)
+    a = renderer.render(scene(vol, ramp_tf(0.0, 1.0), shading=True), vol, W, H)
+    b = renderer.render(scene(vol, ramp_tf(0.0, 1.0), shading=True, gradients="precomputed"), vol, W, H)
+    assert error_metrics(a, b)["rmse"] < 2e-2
