@@ -61,6 +61,9 @@ def cmd_render(args: argparse.Namespace) -> int:
             parts["render"][key] = getattr(args, key)
     if args.shading:
         parts["render"]["shading"] = True
+    if "tf" not in parts:
+        from .tf.auto import auto_tf
+        parts["tf"] = auto_tf(vol)
     if "tf" in parts and "preset" in parts["tf"]:
         from .tf.presets import preset_for
         preset = preset_for(parts["tf"]["preset"])

@@ -1,0 +1,39 @@
+"""Markdown tables from ``volserve bench render --json`` output (for docs/BENCHMARKS.md)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import defaultdict
+
+
+def _f(x, fmt):
+    return "–" if x is None else format(x, fmt)
+
+
+def render_table(rows: list[dict]) -> str:
+    groups: dict[tuple, dict[str, dict]] = defaultdict(dict)
+    inter = []
+    for r in rows:
+        if r["renderer"] == "volserve-interactive":
+            inter.append(r)
+            continue
+        groups[(r["dataset"], tuple(r["dims"]), r["width"], r["step"], r["compositing"])][r["renderer"]] = r
+    out = ["| dataset | image | step | volserve ms | RMSE | max abs | PSNR | VTK ms | VTK RMSE | VTK max abs | VTK/volserve time | floor ms |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for (ds, dims, w, step, comp), g in groups.items():
+        o, v, f = g.get("volserve", {}), g.get("vtk", {}), g.get("floor", {})
+        ratio = v.get("ratio_vtk_over_volserve")
+        out.append(f"| {ds} {'×'.join(map(str, dims))} | {w}² | {step} | {_f(o.get('ms_median'), '.1f')} | "
+                   f"{_f(o.get('rmse'), '.2e')} | {_f(o.get('max_abs'), '.3f')} | {_f(o.get('psnr'), '.1f')} | "
+                   f"{_f(v.get('ms_median'), '.1f')} | {_f(v.get('rmse'), '.2e')} | {_f(v.get('max_abs'), '.3f')} | "
+                   f"{_f(ratio, '.2f')} | {_f(f.get('ms_median'), '.1f')} |")
+    if inter:
+        out += ["", "| interactive frame | image | step | ms |", "|---|---|---|---|"]
+        for r in inter:
+            out.append(f"| {r['dataset']} {'×'.join(map(str, r['dims']))} | {r['width']}² | {r['step']} | {r['ms_median']:.1f} |")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(render_table([json.loads(line) for line in open(sys.argv[1]) if line.strip()]))
