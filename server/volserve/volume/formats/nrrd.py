@@ -1,0 +1,92 @@
+"""NRRD files, attached (``.nrrd``) or detached (``.nhdr`` + data file), through pynrrd."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nrrd as pynrrd  # the pynrrd package; aliased so it is not mistaken for this module
+import numpy as np
+
+from ..model import Volume, VolumeError
+from .common import library_errors, make_volume, require_file, spacing_or_default
+
+
+# Scalar types NRRD defines ("type:" field of the format spec), in all their spellings;
+# "block" (opaque bytes) is left out because it has no numeric meaning.
+_NRRD_TYPES = frozenset({
+    "signed char", "int8", "int8_t", "uchar", "unsigned char", "uint8", "uint8_t",
+    "short", "short int", "signed short", "signed short int", "int16", "int16_t",
+    "ushort", "unsigned short", "unsigned short int", "uint16", "uint16_t",
+    "int", "signed int", "int32", "int32_t", "uint", "unsigned int", "uint32", "uint32_t",
+    "longlong", "long long", "long long int", "signed long long", "signed long long int", "int64", "int64_t",
+    "ulonglong", "unsigned long long", "unsigned long long int", "uint64", "uint64_t",
+    "float", "double",
+})
+
+
+def _spacing(header: dict, path: Path) -> tuple[float, float, float]:
+    """Voxel size along (X, Y, Z) from ``space directions`` (column norms) or ``spacings``.
+
+    Why norms: a Volume is axis-aligned, so an oblique or flipped direction
+    keeps only its length; orientation is not used by any renderer.
+    """
+    dirs = header.get("space directions")
+    if dirs is not None:
+        rows = [np.asarray(d, dtype=np.float64) for d in dirs]
+        # Non-spatial axes (e.g. a vector axis) have a direction of "none" that pynrrd gives as NaNs.
+        lengths = [float(np.linalg.norm(r)) for r in rows if r.ndim and np.isfinite(r).all()]
+        if len(lengths) == 3:
+            return spacing_or_default(lengths, path)
+    spacings = header.get("spacings")
+    if spacings is not None:
+        finite = [float(s) for s in spacings if np.isfinite(s)]
+        if len(finite) == 3:
+            return spacing_or_default(finite, path)
+    return (1.0, 1.0, 1.0)
+
+
+def data_file_of(path: Path) -> list[Path]:
+    """Files a detached header reads voxels from (used to hide them from dataset lists)."""
+    try:
+        with library_errors(path, "the NRRD header"), open(path, "rb") as fh:
+            header = pynrrd.read_header(fh)
+    except VolumeError:
+        return []
+    files = header.get("data file") or header.get("datafile")
+    if files is None:
+        return []
+    if isinstance(files, str):
+        files = [files]
+    # "LIST" and printf-style templates are rare; only literal names are hidden.
+    return [path.parent / f for f in files if isinstance(f, str) and "%" not in f and f != "LIST"]
+
+
+def read_nrrd(path: str | Path) -> Volume:
+    """Read a scalar 3D NRRD; NRRD's fastest axis is X, so C order gives (Z, Y, X).
+
+    Endianness, gzip/bzip2 encodings and detached data files are handled by
+    pynrrd; big-endian voxels are converted to native order.
+    """
+    path = Path(path)
+    require_file(path)
+    with open(path, "rb") as fh:
+        if not fh.read(4) == b"NRRD":
+            raise VolumeError(f"{path}: not a NRRD file (no 'NRRD' magic at the start)")
+        fh.seek(0)
+        # Header first, on its own, so a garbage header is reported as such rather than as
+        # whatever Python error the data reader trips over.
+        with library_errors(path, "the NRRD header (garbage header?)"):
+            header = pynrrd.read_header(fh)
+        for field in ("type", "dimension", "sizes", "encoding"):
+            if field not in header:
+                raise VolumeError(f"{path}: NRRD header lacks the required field {field!r} (truncated or garbage?)")
+        kind = str(header["type"])
+        if kind not in _NRRD_TYPES:
+            raise VolumeError(f"{path}: unsupported NRRD type {kind!r}")
+        with library_errors(path, "NRRD voxels"):
+            data = pynrrd.read_data(header, fh, str(path), index_order="C")
+    if data.ndim > 3:
+        # Drop singleton non-spatial axes; anything else (RGB, vectors) is not a scalar volume.
+        if sum(n != 1 for n in data.shape) != 3:
+            raise VolumeError(f"{path}: expected a scalar 3D NRRD, got sizes {list(header.get('sizes', []))}")
+    return make_volume(data, _spacing(header, path), path)
