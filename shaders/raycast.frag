@@ -98,6 +98,10 @@ void main() {
     float depth = 0.0;    // optical depth: the order-independent sum of Eq. 2.28
 #endif
     int k = 0;
+#ifdef SKIP_EMPTY
+    int k_brick_end = 0;   // first sample index past the brick last checked
+    vec3 half_n = 0.5 * (u_dims - 1.0);
+#endif
     for (int it = 0; it < u_max_steps; ++it) {
         float seg0 = t.x + float(k) * u_step;
         if (seg0 >= t.y || T < u_ert) break;
@@ -105,17 +109,19 @@ void main() {
         vec3 p = o + ts * d;
         vec3 tc = p * u_inv_extent + 0.5;
 #ifdef SKIP_EMPTY
-        vec3 xi = tc * u_dims - 0.5;                       // continuous voxel index
-        ivec3 b = clamp(ivec3(floor(xi / u_brick)), ivec3(0), u_brick_dims - 1);
-        if (texelFetch(u_empty, b, 0).r > 0.5) {
-            // Jump to the first sample past this brick; skipped samples have tau = 0 exactly,
-            // so the result equals the unskipped loop.
-            vec3 half_n = 0.5 * (u_dims - 1.0);
+        if (k >= k_brick_end) {
+            // Entering a brick: one fetch of the empty-space map per brick, not per sample.
+            vec3 xi = tc * u_dims - 0.5;                       // continuous voxel index
+            ivec3 b = clamp(ivec3(floor(xi / u_brick)), ivec3(0), u_brick_dims - 1);
             vec3 lo = (vec3(b) * u_brick - half_n) * u_spacing;
             vec3 hi = (vec3(b + 1) * u_brick - half_n) * u_spacing;
             float tb = box_interval(o, invd, lo, hi).y;
-            k = max(k + 1, int(ceil((tb - t.x) / u_step - j)));
-            continue;
+            k_brick_end = max(k + 1, int(ceil((tb - t.x) / u_step - j)));
+            if (texelFetch(u_empty, b, 0).r > 0.5) {
+                // Skipped samples have tau = 0 exactly: the result equals the unskipped loop.
+                k = k_brick_end;
+                continue;
+            }
         }
 #endif
         float seg1 = min(seg0 + u_step, t.y);
