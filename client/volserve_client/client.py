@@ -1,0 +1,497 @@
+"""Asyncio client of the volserve protocol: one method per RPC, typed results, frame streams.
+
+Reuses the server's sans-I/O core (``volserve.net``): the method table and params
+schemas (optional validation before sending), the error classes (a server error is
+raised as the same class, e.g. :class:`~volserve.net.errors.UnknownId`), and the
+binary framing. Usage::
+
+    async with AsyncClient.connect("ws://localhost:8765/ws", token=None) as c:
+        vol = await c.open_volume(synthetic={"kind": "sphere", "size": 64})
+        scene = await c.create_scene(vol, render={"compositing": "mip"})
+        frame = await c.render(scene, 256, 256)            # raw float32 by default
+        img = frame.array()                                  # (256, 256, 4)
+        async with await c.subscribe(scene, 512, 512, "jpeg") as frames:
+            async for f in frames:                           # acked automatically
+                ...
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import json
+import logging
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from websockets.asyncio.client import ClientConnection, connect as ws_connect
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+
+from volserve.net.errors import RpcError, from_wire
+from volserve.net.framing import pack_binary, unpack_binary
+from volserve.net.protocol import dumps, request_message, validate_params
+from volserve.net.protocol import loads as strict_loads
+
+from .frames import Frame
+
+log = logging.getLogger("volserve_client")
+
+_CLOSED = object()
+DTYPES = {np.dtype("u1"): "u1", np.dtype("u2"): "u2", np.dtype("i2"): "i2", np.dtype("f4"): "f4"}
+
+
+class ConnectError(ConnectionError):
+    """The websocket handshake was refused; ``status`` is the HTTP status (401: token)."""
+
+    def __init__(self, message: str, status: int | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+# -- typed results ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Hello:
+    protocol: str
+    server: str
+    capabilities: dict[str, Any]
+
+    @property
+    def limits(self) -> dict[str, int]:
+        return self.capabilities["limits"]
+
+
+@dataclass(frozen=True)
+class Histogram:
+    bins: list[int]
+    range: tuple[float, float]
+    log: list[float]
+
+
+@dataclass(frozen=True)
+class VolumeInfo:
+    name: str
+    dims: tuple[int, int, int]
+    dtype: str
+    spacing: tuple[float, float, float]
+    value_range: tuple[float, float]
+    bytes: int
+    histogram: Histogram
+    nonfinite_replaced: int = 0
+
+    @classmethod
+    def from_json(cls, d: dict) -> "VolumeInfo":
+        h = d["histogram"]
+        return cls(d["name"], tuple(d["dims"]), d["dtype"], tuple(d["spacing"]),  # type: ignore[arg-type]
+                   tuple(d["value_range"]), int(d["bytes"]),  # type: ignore[arg-type]
+                   Histogram(list(h["bins"]), tuple(h["range"]), list(h["log"])),  # type: ignore[arg-type]
+                   int(d.get("nonfinite_replaced", 0)))
+
+
+@dataclass(frozen=True)
+class Volume:
+    """An opened volume: pass it (or its ``id``) to :meth:`AsyncClient.create_scene`."""
+
+    id: str
+    info: VolumeInfo
+
+
+@dataclass(frozen=True)
+class Datasets:
+    datasets: list[dict[str, Any]]
+    synthetic: list[dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    description: str
+    tf: dict[str, Any]
+    render: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A scene as the server holds it (``scene`` is the JSON of scene.get)."""
+
+    id: str
+    scene: dict[str, Any]
+    version: int | None = None
+    versions: dict[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def from_json(cls, d: dict) -> "Scene":
+        return cls(d["id"], d["scene"], d.get("version"), dict(d.get("versions", {})))
+
+
+@dataclass(frozen=True)
+class SceneVersion:
+    """Result of scene.update: frames showing this state carry ``version``."""
+
+    id: str
+    version: int
+    changed: list[str] = field(default_factory=list)
+
+
+def _id(obj: Any) -> str:
+    return obj if isinstance(obj, str) else obj.id
+
+
+# -- the client ------------------------------------------------------------------------
+
+class _Connect:
+    """``AsyncClient.connect(...)``: awaitable, or an async context manager that closes on exit."""
+
+    def __init__(self, url: str, token: str | None, kwargs: dict) -> None:
+        self._args = (url, token, kwargs)
+        self._client: AsyncClient | None = None
+
+    def __await__(self):
+        return AsyncClient._open(*self._args).__await__()
+
+    async def __aenter__(self) -> "AsyncClient":
+        self._client = await AsyncClient._open(*self._args)
+        return self._client
+
+    async def __aexit__(self, *exc: Any) -> None:
+        if self._client is not None:
+            await self._client.close()
+
+
+class AsyncClient:
+    """A connection to one volserve server (create with :meth:`connect`).
+
+    Args (of :meth:`connect`):
+        url: ``ws://host:port/ws``.
+        token: sent as ``Authorization: Bearer``.
+        validate: check params against the protocol schemas before sending, so a typo
+            fails at once with the same :class:`InvalidParams` the server would send.
+        timeout: seconds to wait for each reply (renders of big stills can be slow).
+    """
+
+    def __init__(self, ws: ClientConnection, validate: bool = True, timeout: float = 120.0) -> None:
+        self._ws = ws
+        self.validate = validate
+        self.timeout = timeout
+        self._ids = itertools.count(1)
+        self._pending: dict[Any, asyncio.Future] = {}
+        self._request_frames: dict[Any, Frame] = {}
+        self._streams: dict[str, asyncio.Queue] = {}
+        #: replies that match no pending request (errors with id null: garbage, bad chunks)
+        self.orphans: asyncio.Queue[dict] = asyncio.Queue()
+        #: server notifications other than frames.error
+        self.notifications: asyncio.Queue[dict] = asyncio.Queue()
+        self.closed_reason: str | None = None
+        self._reader = asyncio.ensure_future(self._read())
+
+    @classmethod
+    def connect(cls, url: str, token: str | None = None, *, validate: bool = True, timeout: float = 120.0,
+                open_timeout: float = 10.0) -> _Connect:
+        return _Connect(url, token, {"validate": validate, "timeout": timeout, "open_timeout": open_timeout})
+
+    @classmethod
+    async def _open(cls, url: str, token: str | None, kwargs: dict) -> "AsyncClient":
+        headers = {"Authorization": f"Bearer {token}"} if token else None
+        try:
+            ws = await ws_connect(url, additional_headers=headers, max_size=None, compression=None,
+                                  open_timeout=kwargs["open_timeout"])
+        except InvalidStatus as e:
+            status = e.response.status_code
+            raise ConnectError(f"{url}: server refused the connection with HTTP {status}"
+                               + (" (missing or wrong token)" if status == 401 else ""), status) from None
+        return cls(ws, validate=kwargs["validate"], timeout=kwargs["timeout"])
+
+    async def close(self) -> None:
+        await self._ws.close()
+        try:
+            await self._reader
+        except asyncio.CancelledError:
+            pass
+
+    async def __aenter__(self) -> "AsyncClient":
+        return self
+
+    async def __aexit__(self, *exc: Any) -> None:
+        await self.close()
+
+    # -- reading -------------------------------------------------------------------
+    async def _read(self) -> None:
+        try:
+            async for message in self._ws:
+                try:
+                    if isinstance(message, str):
+                        self._on_text(message)
+                    else:
+                        self._on_binary(message)
+                except Exception:  # a malformed server message must not kill the reader
+                    log.exception("could not handle a server message")
+        except ConnectionClosed as e:
+            self.closed_reason = str(e)
+        finally:
+            if self.closed_reason is None:
+                self.closed_reason = f"connection closed (code {self._ws.close_code})"
+            err = ConnectionError(f"connection to the server closed: {self.closed_reason}")
+            for fut in self._pending.values():
+                if not fut.done():
+                    fut.set_exception(err)
+            self._pending.clear()
+            for q in self._streams.values():
+                q.put_nowait(_CLOSED)
+
+    def _stream_queue(self, sub: str) -> asyncio.Queue:
+        q = self._streams.get(sub)
+        if q is None:
+            q = self._streams[sub] = asyncio.Queue()
+        return q
+
+    def _on_text(self, text: str) -> None:
+        msg = json.loads(text)
+        if isinstance(msg, dict) and "method" in msg and "id" not in msg:
+            if msg["method"] == "frames.error":
+                p = msg.get("params", {})
+                self._stream_queue(p.get("subscription", "")).put_nowait(from_wire(p.get("error", {})))
+            else:
+                self.notifications.put_nowait(msg)
+            return
+        rid = msg.get("id") if isinstance(msg, dict) else None
+        fut = self._pending.pop(rid, None) if rid is not None else None
+        if fut is not None and not fut.done():
+            fut.set_result(msg)
+        else:
+            if isinstance(msg, dict) and "error" in msg:
+                log.warning("server error without a request: %s", msg["error"].get("message"))
+            self.orphans.put_nowait(msg)
+
+    def _on_binary(self, data: bytes) -> None:
+        header, payload = unpack_binary(data)
+        if header.get("type") != "frame":
+            log.warning("ignoring binary message of type %r", header.get("type"))
+            return
+        if header.get("request") is not None:
+            self._request_frames[header["request"]] = Frame(header, payload)
+        elif header.get("subscription") is not None:
+            self._stream_queue(header["subscription"]).put_nowait(Frame(header, payload))
+
+    # -- calling -------------------------------------------------------------------
+    async def _request(self, method: str, params: dict | None = None, timeout: float | None = None) -> tuple[int, Any]:
+        params = {} if params is None else params
+        if self.validate:
+            validate_params(method, params)
+        rid = next(self._ids)
+        fut: asyncio.Future = asyncio.get_running_loop().create_future()
+        self._pending[rid] = fut
+        try:
+            await self._ws.send(dumps(request_message(rid, method, params)))
+            reply = await asyncio.wait_for(fut, timeout or self.timeout)
+        except ConnectionClosed as e:
+            raise ConnectionError(f"connection to the server closed: {e}") from None
+        finally:
+            self._pending.pop(rid, None)
+        if "error" in reply:
+            self._request_frames.pop(rid, None)
+            raise from_wire(reply["error"])
+        return rid, reply["result"]
+
+    async def call(self, method: str, params: dict | None = None, timeout: float | None = None) -> Any:
+        """Call any method; the raw result, or the server's error raised as its RpcError class."""
+        return (await self._request(method, params, timeout))[1]
+
+    async def notify(self, method: str, params: dict) -> None:
+        """Send a notification (no id): the server handles it and never answers."""
+        if self.validate:
+            validate_params(method, params)
+        await self._ws.send(dumps(request_message(None, method, params)))
+
+    async def send_raw(self, message: str | bytes, timeout: float = 10.0) -> dict | None:
+        """Send a message as is and return the server's reply (tests of invalid input).
+
+        The reply is matched by the message's id when it has a readable one, else it is
+        the next reply with no matching request (id null). None if nothing came in time
+        (a notification).
+        """
+        rid = None
+        if isinstance(message, str):
+            try:
+                obj = strict_loads(message)  # the server's parser: if it cannot read the id, neither do we
+                if isinstance(obj, dict) and isinstance(obj.get("id"), (str, int)) and not isinstance(obj["id"], bool):
+                    rid = obj["id"]
+            except RpcError:
+                pass
+        if rid is not None:
+            fut: asyncio.Future = asyncio.get_running_loop().create_future()
+            self._pending[rid] = fut
+            await self._ws.send(message)
+            try:
+                return await asyncio.wait_for(fut, timeout)
+            except asyncio.TimeoutError:
+                return None
+            finally:
+                self._pending.pop(rid, None)
+        await self._ws.send(message)
+        try:
+            return await asyncio.wait_for(self.orphans.get(), timeout)
+        except asyncio.TimeoutError:
+            return None
+
+    # -- server ----------------------------------------------------------------------
+    async def hello(self, client: str = "volserve_client") -> Hello:
+        r = await self.call("server.hello", {"client": client})
+        return Hello(r["protocol"], r["server"], r["capabilities"])
+
+    # -- volumes ---------------------------------------------------------------------
+    async def list_volumes(self) -> Datasets:
+        r = await self.call("volume.list")
+        return Datasets(r["datasets"], r["synthetic"])
+
+    async def open_volume(self, path: str | None = None, synthetic: dict | None = None) -> Volume:
+        """Open a file or folder of the server's data directory, or a synthetic dataset."""
+        if (path is None) == (synthetic is None):
+            raise ValueError("give exactly one of path= or synthetic=")
+        r = await self.call("volume.open", {"path": path} if path is not None else {"synthetic": synthetic})
+        return Volume(r["id"], VolumeInfo.from_json(r["info"]))
+
+    async def upload_volume(self, array: np.ndarray, spacing: Sequence[float] = (1.0, 1.0, 1.0),
+                            name: str = "upload") -> Volume:
+        """Upload a (Z, Y, X) array (u1, u2, i2 or f4; float64 is converted to f4)."""
+        a = np.asarray(array)
+        if a.dtype == np.float64:
+            a = a.astype(np.float32)
+        if a.ndim != 3:
+            raise ValueError(f"expected a 3D (Z, Y, X) array, got shape {a.shape}")
+        dtype = DTYPES.get(a.dtype.newbyteorder("="))
+        if dtype is None:
+            raise ValueError(f"unsupported dtype {a.dtype}; use uint8, uint16, int16 or float32")
+        data = np.ascontiguousarray(a, dtype=a.dtype.newbyteorder("<")).tobytes()
+        z, y, x = a.shape
+        up = await self.call("volume.upload", {"name": name, "dims": [x, y, z], "dtype": dtype,
+                                               "spacing": [float(s) for s in spacing], "endian": "little"})
+        chunk = int(up["chunk_bytes"])
+        view = memoryview(data)
+        for offset in range(0, len(data), chunk):
+            await self._ws.send(pack_binary({"type": "upload", "upload": up["upload"], "offset": offset},
+                                            view[offset:offset + chunk]))
+        r = await self.call("volume.commit", {"upload": up["upload"]})
+        return Volume(r["id"], VolumeInfo.from_json(r["info"]))
+
+    async def volume_info(self, volume: Volume | str) -> VolumeInfo:
+        return VolumeInfo.from_json(await self.call("volume.info", {"id": _id(volume)}))
+
+    async def close_volume(self, volume: Volume | str) -> None:
+        await self.call("volume.close", {"id": _id(volume)})
+
+    async def tf_presets(self) -> list[Preset]:
+        r = await self.call("tf.presets")
+        return [Preset(p["name"], p["description"], p["tf"], p.get("render", {})) for p in r["presets"]]
+
+    # -- scenes ----------------------------------------------------------------------
+    async def create_scene(self, volume: Volume | str, **parts: Any) -> Scene:
+        """parts: camera, tf, lights, render (proto/README.md, Scene JSON)."""
+        return Scene.from_json(await self.call("scene.create", {"volume": _id(volume), **parts}))
+
+    async def update_scene(self, scene: Scene | str, **parts: Any) -> SceneVersion:
+        """Partial update: camera/render merge field by field, tf/lights replace; ``interacting=True`` while dragging."""
+        r = await self.call("scene.update", {"id": _id(scene), **parts})
+        return SceneVersion(r["id"], int(r["version"]), list(r.get("changed", [])))
+
+    async def get_scene(self, scene: Scene | str) -> Scene:
+        return Scene.from_json(await self.call("scene.get", {"id": _id(scene)}))
+
+    async def delete_scene(self, scene: Scene | str) -> None:
+        await self.call("scene.delete", {"id": _id(scene)})
+
+    # -- frames ----------------------------------------------------------------------
+    async def render(self, scene: Scene | str, width: int, height: int, format: str = "raw",
+                     quality: int = 90, timeout: float | None = None) -> Frame:
+        """One still. The binary frame arrives before the result; both end up in the Frame."""
+        rid, result = await self._request("render", {"scene": _id(scene), "width": width, "height": height,
+                                                     "format": format, "quality": quality}, timeout)
+        frame = self._request_frames.pop(rid, None)
+        if frame is None:
+            raise RpcError(f"render {rid}: result arrived without its frame")
+        return Frame(frame.header, frame.data, result)
+
+    async def subscribe(self, scene: Scene | str, width: int, height: int, format: str = "jpeg",
+                        quality: int | None = None, auto_ack: bool = True) -> "Subscription":
+        """Start a frame stream; iterate the returned :class:`Subscription` for frames."""
+        params: dict[str, Any] = {"scene": _id(scene), "width": width, "height": height, "format": format}
+        if quality is not None:
+            params["quality"] = quality
+        r = await self.call("frames.subscribe", params)
+        return Subscription(self, r["subscription"], auto_ack)
+
+    async def ack(self, subscription: "Subscription | str", seq: int, wait: bool = False) -> None:
+        """Acknowledge frames up to ``seq`` (as a notification unless ``wait``)."""
+        params = {"subscription": _id(subscription), "seq": int(seq)}
+        if wait:
+            await self.call("frames.ack", params)
+        else:
+            await self.notify("frames.ack", params)
+
+    async def unsubscribe(self, subscription: "Subscription | str") -> None:
+        sid = _id(subscription)
+        await self.call("frames.unsubscribe", {"subscription": sid})
+        q = self._streams.pop(sid, None)
+        if q is not None:
+            q.put_nowait(_CLOSED)
+
+
+class Subscription:
+    """Frames of one ``frames.subscribe``, as an async iterator (``async with`` unsubscribes at exit).
+
+    With ``auto_ack`` each frame is acknowledged when it is handed out, so the server
+    sends the next one while this one is being used; without it call :meth:`ack`.
+    A ``frames.error`` notification is raised from the iterator as its RpcError.
+    """
+
+    def __init__(self, client: AsyncClient, sub_id: str, auto_ack: bool) -> None:
+        self.client = client
+        self.id = sub_id
+        self.auto_ack = auto_ack
+        self._queue = client._stream_queue(sub_id)
+        self._done = False
+
+    def __aiter__(self) -> "Subscription":
+        return self
+
+    async def __anext__(self) -> Frame:
+        if self._done:
+            raise StopAsyncIteration
+        item = await self._queue.get()
+        if item is _CLOSED:
+            self._done = True
+            raise StopAsyncIteration
+        if isinstance(item, BaseException):
+            raise item
+        if self.auto_ack:
+            await self.client.ack(self.id, item.seq)
+        return item
+
+    async def next(self, timeout: float | None = None) -> Frame:
+        """The next frame, waiting at most ``timeout`` seconds (asyncio.TimeoutError)."""
+        return await asyncio.wait_for(self.__anext__(), timeout)
+
+    def pending(self) -> int:
+        """Frames received but not yet taken."""
+        return self._queue.qsize()
+
+    async def ack(self, seq: int) -> None:
+        await self.client.ack(self.id, seq)
+
+    async def close(self) -> None:
+        if not self._done:
+            self._done = True
+            try:
+                await self.client.unsubscribe(self.id)
+            except (ConnectionError, RpcError):
+                pass
+
+    async def __aenter__(self) -> "Subscription":
+        return self
+
+    async def __aexit__(self, *exc: Any) -> None:
+        await self.close()
+
+
+__all__ = ["AsyncClient", "ConnectError", "Datasets", "Hello", "Histogram", "Preset", "Scene", "SceneVersion",
+           "Subscription", "Volume", "VolumeInfo"]

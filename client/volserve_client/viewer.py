@@ -1,0 +1,685 @@
+"""Thin desktop viewer of a volserve server (Tkinter).
+
+    python -m volserve_client.viewer ws://127.0.0.1:8765/ws [--token T] [--dataset PATH|synthetic:KIND]
+
+The network side is the client library's :class:`~volserve_client.AsyncClient` running
+on an asyncio loop in a background thread (:class:`Link`); it decodes frames there and
+hands them, with every other result and error, to Tk through a :class:`queue.Queue`
+that :class:`ViewerApp` polls with ``after()``. The Tk main loop never waits on the
+network. Left-drag orbits (the turntable of ``client/web/js/camera.js``), right-drag
+pans, the wheel zooms; ``s`` saves a PNG screenshot at twice the canvas size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import copy
+import math
+import queue
+import threading
+import time
+import tkinter as tk
+from collections import deque
+from concurrent.futures import Future
+from pathlib import Path
+from tkinter import ttk
+from typing import Any, Coroutine
+
+import numpy as np
+
+from .client import AsyncClient, Preset, Subscription
+from .frames import Frame
+
+#: The canvas colour; frames with alpha (PNG) are composited over it.
+BACKGROUND = (16, 16, 20)
+COMPOSITING = ("extinction", "alpha", "mip", "minip", "average")
+#: What the server uses for the render options the panel shows when a scene does not set them.
+DEFAULT_RENDER = {"compositing": "extinction", "step": 0.5, "shading": False}
+POLL_MS = 15
+RESIZE_DEBOUNCE_MS = 250
+Size = tuple[int, int]
+Vec = tuple[float, float, float]
+
+# -- turntable camera (a port of client/web/js/camera.js) --------------------------------------
+
+_DEG = math.pi / 180.0
+_MAX_ELEVATION = 89 * _DEG
+
+
+def _norm(a: np.ndarray) -> np.ndarray:
+    n = float(np.linalg.norm(a))
+    return a / n if n > 0 else np.zeros(3)
+
+
+def _ground_axes(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit axes perpendicular to ``up``; e2 is azimuth 0 (+Z for up = +Y)."""
+    seed = np.array([0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = _norm(np.cross(up, seed))
+    return e1, _norm(np.cross(e1, up))
+
+
+class OrbitCamera:
+    """Orbit, zoom and pan around a target; produces the protocol's camera JSON."""
+
+    def __init__(self) -> None:
+        self.target = np.zeros(3)
+        self.up = np.array([0.0, 1.0, 0.0])
+        self.distance = 3.0
+        self.azimuth = 0.0      # radians about ``up``
+        self.elevation = 0.0    # radians above the ground plane
+        self.projection = "perspective"
+        self.fov = 30.0
+        self.height = 2.0
+
+    @property
+    def position(self) -> np.ndarray:
+        e1, e2 = _ground_axes(self.up)
+        ce = math.cos(self.elevation)
+        d = e1 * ce * math.sin(self.azimuth) + e2 * ce * math.cos(self.azimuth) + self.up * math.sin(self.elevation)
+        return self.target + d * self.distance
+
+    def orbit(self, dx: float, dy: float, speed: float = 0.008) -> None:
+        """Turntable orbit by screen-space pixel deltas."""
+        self.azimuth -= dx * speed
+        self.elevation = max(-_MAX_ELEVATION, min(_MAX_ELEVATION, self.elevation + dy * speed))
+        self.azimuth = math.atan2(math.sin(self.azimuth), math.cos(self.azimuth))
+
+    def zoom(self, factor: float) -> None:
+        """Zoom by a factor (> 1 moves away)."""
+        f = max(0.05, min(20.0, factor))
+        if self.projection == "orthographic":
+            self.height = max(1e-6, self.height * f)
+        else:
+            self.distance = max(1e-6, self.distance * f)
+
+    def pan(self, dx: float, dy: float, viewport_height: int) -> None:
+        """Move the target (and the eye with it) so the scene follows the pointer."""
+        forward = _norm(self.target - self.position)
+        right = _norm(np.cross(forward, self.up))
+        up = np.cross(right, forward)
+        h = self.height if self.projection == "orthographic" else 2 * self.distance * math.tan(self.fov * 0.5 * _DEG)
+        s = h / max(1, viewport_height)
+        self.target = self.target + right * (-dx * s) + up * (dy * s)
+
+    def to_json(self) -> dict[str, Any]:
+        r = lambda v: [round(float(c), 6) for c in v]  # noqa: E731
+        return {"position": r(self.position), "target": r(self.target), "up": r(self.up),
+                "projection": self.projection, "fov": round(self.fov, 6), "height": round(self.height, 6)}
+
+    @classmethod
+    def from_json(cls, cam: dict[str, Any] | None) -> "OrbitCamera":
+        """Adopt a protocol camera; the orbit angles are recovered from position − target."""
+        c = cls()
+        cam = cam or {}
+        c.target = np.asarray(cam.get("target", c.target), dtype=float)
+        c.up = _norm(np.asarray(cam.get("up", c.up), dtype=float))
+        c.projection = cam.get("projection", c.projection)
+        c.fov = float(cam.get("fov", c.fov))
+        c.height = float(cam.get("height", c.height))
+        if "position" in cam:
+            off = np.asarray(cam["position"], dtype=float) - c.target
+            d = float(np.linalg.norm(off))
+            if d > 0:
+                e1, e2 = _ground_axes(c.up)
+                u = off / d
+                c.distance = d
+                c.elevation = max(-_MAX_ELEVATION, min(_MAX_ELEVATION, math.asin(max(-1.0, min(1.0, float(u @ c.up))))))
+                c.azimuth = math.atan2(float(u @ e1), float(u @ e2))
+        return c
+
+
+# -- pixels ------------------------------------------------------------------------------------
+
+def _resize(img: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Bilinear resize of an (H, W, C) float image (interactive frames come smaller)."""
+    h, w = img.shape[:2]
+    if (w, h) == (width, height):
+        return img
+
+    def axis(n_out: int, n_in: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x = np.clip((np.arange(n_out) + 0.5) * n_in / n_out - 0.5, 0, n_in - 1)
+        i0 = np.floor(x).astype(int)
+        return i0, np.minimum(i0 + 1, n_in - 1), (x - i0).astype(np.float32)
+
+    y0, y1, wy = axis(height, h)
+    x0, x1, wx = axis(width, w)
+    rows = img[y0] * (1 - wy)[:, None, None] + img[y1] * wy[:, None, None]
+    return rows[:, x0] * (1 - wx)[None, :, None] + rows[:, x1] * wx[None, :, None]
+
+
+def frame_to_ppm(frame: Frame, size: Size | None = None, background: tuple[int, int, int] = BACKGROUND) -> bytes:
+    """Decode a JPEG/PNG frame (OpenImageIO, float values), composite it over ``background``,
+    scale it to ``size`` and return binary PPM bytes for ``tk.PhotoImage(data=..., format='PPM')``."""
+    px = frame.array()
+    if px.shape[2] in (1, 2):                       # grey (+ alpha)
+        px = np.concatenate([np.repeat(px[:, :, :1], 3, axis=2), px[:, :, 1:]], axis=2)
+    rgb = px[:, :, :3]
+    if px.shape[2] == 4:                            # PNG: straight alpha, sRGB values
+        a = px[:, :, 3:4]
+        rgb = rgb * a + (np.asarray(background, dtype=np.float32) / 255.0) * (1 - a)
+    if size is not None:
+        rgb = _resize(rgb, *size)
+    out = (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    return b"P6\n%d %d\n255\n" % (out.shape[1], out.shape[0]) + out.tobytes()
+
+
+def describe_error(e: BaseException) -> str:
+    """One line for the status bar (the library raises the server's errors by class)."""
+    text = str(e) or type(e).__name__
+    return text.splitlines()[0][:300]
+
+
+def parse_dataset(key: str) -> dict[str, Any]:
+    """``PATH`` or ``synthetic:KIND[:SIZE]`` → volume.open params."""
+    if key.startswith("synthetic:"):
+        parts = key.split(":")
+        spec: dict[str, Any] = {"kind": parts[1]}
+        if len(parts) > 2:
+            spec["size"] = int(parts[2])
+        return {"synthetic": spec}
+    return {"path": key}
+
+
+def domain_preset(presets: list[Preset], value_range: tuple[float, float]) -> Preset | None:
+    """A preset made for this volume's units (fixed domain, e.g. Hounsfield) that the data spans."""
+    lo, hi = value_range
+    for p in presets:
+        d = p.tf.get("domain")
+        if d:
+            overlap = min(hi, d[1]) - max(lo, d[0])
+            if overlap > 0.5 * (d[1] - d[0]) and overlap > 0.5 * (hi - lo):
+                return p
+    return None
+
+
+# -- the network side --------------------------------------------------------------------------
+
+class Link:
+    """The connection, on an asyncio loop in a daemon thread; reports go to ``events``.
+
+    Events are tuples: ``("connected", hello, datasets, presets)``, ``("opened", key, info,
+    scene, preset)``, ``("frame", ppm, header, latency_ms)``, ``("gl", text)``,
+    ``("saved", path, frame)``, ``("error", text)``.
+    """
+
+    def __init__(self, url: str, token: str | None, events: queue.Queue, fmt: str = "jpeg") -> None:
+        self.url, self.token, self.events, self.fmt = url, token, events, fmt
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, name="volserve-viewer", daemon=True)
+        self.client: AsyncClient | None = None
+        self.presets: list[Preset] = []
+        self.max_side = 4096
+        self.scene_id: str | None = None
+        self._volume_id: str | None = None
+        self._sub: Subscription | None = None
+        self._size: Size = (0, 0)
+        self._gen = 0
+        self._lock: asyncio.Lock | None = None
+        self._pending: dict[str, Any] | None = None
+        self._updater: asyncio.Future | None = None
+        self._probes: deque[tuple[int, float]] = deque(maxlen=16)
+        self._gl_known = False
+        self._stopping = False
+        #: scene version of the newest answered scene.update (frames showing it carry it)
+        self.version = 0
+
+    # Called from the Tk thread --------------------------------------------------------------
+    def start(self) -> None:
+        self.thread.start()
+        self.submit(self._connect(), "connecting")
+
+    def submit(self, coro: Coroutine[Any, Any, Any], what: str) -> Future:
+        """Run a coroutine on the loop; an exception becomes an ``error`` event."""
+        return asyncio.run_coroutine_threadsafe(self._guard(coro, what), self.loop)
+
+    def open(self, key: str, size: Size) -> None:
+        self.submit(self._open(key, size), f"opening {key}")
+
+    def resize(self, size: Size) -> None:
+        self.submit(self._resize(size), "resizing the frame stream")
+
+    def screenshot(self, size: Size, path: Path) -> None:
+        self.submit(self._screenshot(size, path), "screenshot")
+
+    def push(self, patch: dict[str, Any]) -> None:
+        """Queue a scene.update; patches merge (latest wins) and at most one is in flight."""
+        self.loop.call_soon_threadsafe(self._queue_update, copy.deepcopy(patch))
+
+    def stop(self) -> None:
+        if self.thread.is_alive():
+            try:
+                asyncio.run_coroutine_threadsafe(self._close(), self.loop).result(5)
+            except Exception:  # noqa: BLE001 - closing is best effort
+                pass
+            self.loop.call_soon_threadsafe(self.loop.stop)
+            self.thread.join(5)
+
+    # On the loop ------------------------------------------------------------------------------
+    async def _guard(self, coro: Coroutine[Any, Any, Any], what: str) -> Any:
+        try:
+            return await coro
+        except Exception as e:  # noqa: BLE001 - shown in the status line, not as a traceback
+            self.events.put(("error", f"{what}: {describe_error(e)}"))
+
+    async def _connect(self) -> None:
+        self._lock = asyncio.Lock()
+        self.client = await AsyncClient.connect(self.url, self.token)
+        hello = await self.client.hello("volserve_client.viewer")
+        self.max_side = int(hello.limits.get("max_image_side", self.max_side))
+        self._gl_known = bool(hello.capabilities.get("gl", {}).get("renderer"))
+        datasets = await self.client.list_volumes()
+        self.presets = await self.client.tf_presets()
+        self.events.put(("connected", hello, datasets, self.presets))
+
+    def _clamp(self, size: Size, scale: float = 1.0) -> Size:
+        w, h = max(16, int(size[0] * scale)), max(16, int(size[1] * scale))
+        s = min(1.0, self.max_side / max(w, h))
+        return max(16, int(w * s)), max(16, int(h * s))
+
+    async def _open(self, key: str, size: Size) -> None:
+        assert self.client is not None and self._lock is not None
+        async with self._lock:
+            self._gen += 1
+            self._pending = None
+            await self._teardown()
+            vol = await self.client.open_volume(**parse_dataset(key))
+            self._volume_id = vol.id
+            preset = domain_preset(self.presets, vol.info.value_range)
+            parts = {"tf": {"preset": preset.name}, "render": dict(preset.render)} if preset else {}
+            scene = await self.client.create_scene(vol, **parts)
+            self.scene_id = scene.id
+            self.version = scene.version or 0
+            self.events.put(("opened", key, vol.info, scene.scene, preset.name if preset else ""))
+            await self._subscribe(size)
+
+    async def _teardown(self) -> None:
+        """Drop the old stream, scene and volume; stale ids are not worth an error."""
+        assert self.client is not None
+        steps: list[Coroutine[Any, Any, None]] = []
+        if self._sub is not None:
+            steps.append(self._sub.close())
+        if self.scene_id is not None:
+            steps.append(self.client.delete_scene(self.scene_id))
+        if self._volume_id is not None:
+            steps.append(self.client.close_volume(self._volume_id))
+        self._sub = self.scene_id = self._volume_id = None
+        for step in steps:
+            try:
+                await step
+            except Exception:  # noqa: BLE001
+                pass
+
+    async def _subscribe(self, size: Size) -> None:
+        assert self.client is not None and self.scene_id is not None
+        self._size = self._clamp(size)
+        self._sub = await self.client.subscribe(self.scene_id, *self._size, format=self.fmt, quality=85)
+        asyncio.ensure_future(self._consume(self._sub, self._size, self._gen))
+
+    async def _resize(self, size: Size) -> None:
+        assert self._lock is not None
+        async with self._lock:
+            if self.scene_id is None or self._clamp(size) == self._size:
+                return
+            if self._sub is not None:
+                await self._sub.close()
+            await self._subscribe(size)
+
+    async def _consume(self, sub: Subscription, size: Size, gen: int) -> None:
+        """Frames of one subscription → decoded PPM events (skipping ones a newer frame supersedes)."""
+        while True:
+            try:
+                frame = await sub.__anext__()      # acked by the library as it is handed out
+            except StopAsyncIteration:
+                if self.client is not None and self.client.closed_reason and not self._stopping:
+                    self.events.put(("error", f"disconnected: {self.client.closed_reason}"))
+                return
+            except Exception as e:  # noqa: BLE001 - frames.error: a render failed
+                self.events.put(("error", f"render: {describe_error(e)}"))
+                continue
+            if sub.pending() or gen != self._gen:
+                continue
+            now = time.perf_counter()
+            latency = self._latency(frame.version, now)
+            ppm = await asyncio.to_thread(frame_to_ppm, frame, size)
+            self.events.put(("frame", ppm, dict(frame.header), latency))
+            if not self._gl_known and self.client is not None:
+                self._gl_known = True   # the worker starts lazily: ask again once it rendered
+                hello = await self.client.hello("volserve_client.viewer")
+                self.events.put(("gl", hello.capabilities.get("gl", {}).get("renderer", "")))
+
+    def _latency(self, version: int | None, now: float) -> float | None:
+        """Milliseconds from sending the newest scene.update this frame shows to the frame's arrival."""
+        if version is None:
+            return None
+        shown = [t0 for v, t0 in self._probes if v <= version]
+        while self._probes and self._probes[0][0] <= version:
+            self._probes.popleft()
+        return (now - shown[-1]) * 1e3 if shown else None
+
+    def _queue_update(self, patch: dict[str, Any]) -> None:
+        p = self._pending
+        if p is None:
+            self._pending = patch
+        else:
+            for k, v in patch.items():
+                p[k] = {**p[k], **v} if k == "render" and k in p else v
+        if self._updater is None or self._updater.done():
+            self._updater = asyncio.ensure_future(self._drain_updates())
+
+    async def _drain_updates(self) -> None:
+        while self._pending is not None and self.client is not None:
+            patch, self._pending = self._pending, None
+            if self.scene_id is None:
+                return
+            gen, t0 = self._gen, time.perf_counter()
+            try:
+                r = await self.client.update_scene(self.scene_id, **patch)
+                self._probes.append((r.version, t0))
+                self.version = max(self.version, r.version)
+            except Exception as e:  # noqa: BLE001
+                if gen == self._gen:
+                    self.events.put(("error", f"scene.update: {describe_error(e)}"))
+
+    async def _screenshot(self, size: Size, path: Path) -> None:
+        assert self.client is not None
+        if self.scene_id is None:
+            raise RuntimeError("no scene yet")
+        w, h = self._clamp(size, 2.0)
+        frame = await self.client.render(self.scene_id, w, h, format="png")
+        await asyncio.to_thread(frame.save, path)
+        self.events.put(("saved", path, frame))
+
+    async def _close(self) -> None:
+        self._stopping = True
+        if self.client is not None:
+            await self.client.close()
+
+
+# -- the window --------------------------------------------------------------------------------
+
+class ViewerApp:
+    """The Tk window: frame canvas, side panel, status line. ``run()`` enters the main loop;
+    tests call ``root.update()`` instead."""
+
+    def __init__(self, url: str, token: str | None = None, dataset: str | None = None, *,
+                 fmt: str = "jpeg", size: Size = (640, 480), shots_dir: Path | None = None,
+                 root: tk.Tk | None = None) -> None:
+        self.root = root or tk.Tk()
+        self.root.title(f"volserve — {url}")
+        self.root.configure(background="#202024")
+        self.dataset = dataset
+        self.shots_dir = shots_dir or Path.cwd()
+        self.events: queue.Queue = queue.Queue()
+        self.link = Link(url, token, self.events, fmt)
+        self.camera = OrbitCamera()
+        self.render: dict[str, Any] = dict(DEFAULT_RENDER)
+        self.presets: dict[str, Preset] = {}
+        self.photo: tk.PhotoImage | None = None
+        self.frames_shown = 0
+        self.last_header: dict[str, Any] = {}
+        self.last_saved: Path | None = None
+        self.gl = ""
+        self._times: deque[float] = deque(maxlen=30)
+        self._latency: float | None = None
+        self._drag: tuple[str, int, int] | None = None
+        self._wheel_job: str | None = None
+        self._resize_job: str | None = None
+        self._error_job: str | None = None
+        self._closed = False
+        self.connected = False
+        self._build(size)
+        self.link.start()
+        self._poll_job = self.root.after(POLL_MS, self._poll)
+
+    # UI ---------------------------------------------------------------------------------------
+    def _build(self, size: Size) -> None:
+        r = self.root
+        r.columnconfigure(0, weight=1)
+        r.rowconfigure(0, weight=1)
+        bg = "#%02x%02x%02x" % BACKGROUND
+        self.canvas = tk.Canvas(r, width=size[0], height=size[1], background=bg, highlightthickness=0)
+        self.canvas.grid(row=0, column=0, sticky="nsew")
+        self.image_item = self.canvas.create_image(size[0] // 2, size[1] // 2, anchor="center")
+        side = ttk.Frame(r, padding=8)
+        side.grid(row=0, column=1, sticky="ns")
+        self.dataset_var, self.preset_var = tk.StringVar(), tk.StringVar()
+        self.compositing_var = tk.StringVar(value="extinction")
+        self.step_var, self.shading_var = tk.DoubleVar(value=0.5), tk.BooleanVar(value=False)
+        ttk.Label(side, text="Dataset").pack(anchor="w")
+        self.dataset_box = ttk.Combobox(side, textvariable=self.dataset_var, state="readonly", width=26)
+        self.dataset_box.pack(fill="x", pady=(0, 8))
+        self.dataset_box.bind("<<ComboboxSelected>>", lambda e: self.open_dataset(self.dataset_var.get()))
+        ttk.Label(side, text="Preset").pack(anchor="w")
+        self.preset_box = ttk.Combobox(side, textvariable=self.preset_var, state="readonly", width=26)
+        self.preset_box.pack(fill="x", pady=(0, 8))
+        self.preset_box.bind("<<ComboboxSelected>>", lambda e: self.apply_preset(self.preset_var.get()))
+        ttk.Label(side, text="Compositing").pack(anchor="w")
+        self.compositing_box = ttk.Combobox(side, textvariable=self.compositing_var, values=COMPOSITING,
+                                            state="readonly", width=26)
+        self.compositing_box.pack(fill="x", pady=(0, 8))
+        self.compositing_box.bind("<<ComboboxSelected>>", lambda e: self._set_render(compositing=self.compositing_var.get()))
+        ttk.Label(side, text="Step (voxels)").pack(anchor="w")
+        self.step_scale = tk.Scale(side, variable=self.step_var, from_=0.1, to=4.0, resolution=0.05,
+                                   orient="horizontal", command=lambda v: self._set_render(step=float(v)))
+        self.step_scale.pack(fill="x", pady=(0, 8))
+        ttk.Checkbutton(side, text="Shading", variable=self.shading_var,
+                        command=lambda: self._set_render(shading=bool(self.shading_var.get()))).pack(anchor="w")
+        ttk.Label(side, text="drag: orbit · right-drag: pan\nwheel: zoom · s: screenshot",
+                  foreground="#777").pack(anchor="w", pady=(16, 0))
+        # The status line: stats, then messages and errors. width=1: changing text never resizes the window.
+        bar = ttk.Frame(r, padding=(6, 2))
+        bar.grid(row=1, column=0, columnspan=2, sticky="ew")
+        bar.columnconfigure(0, weight=1)
+        self.status_var, self.message_var = tk.StringVar(value="connecting…"), tk.StringVar()
+        ttk.Label(bar, textvariable=self.status_var, width=1).grid(row=0, column=0, sticky="ew")
+        self.message_label = ttk.Label(bar, textvariable=self.message_var, foreground="#c33", width=1)
+        self.message_label.grid(row=1, column=0, sticky="ew")
+
+        c = self.canvas
+        c.bind("<Configure>", self._on_configure)
+        for button, mode in ((1, "orbit"), (2, "pan"), (3, "pan")):
+            c.bind(f"<ButtonPress-{button}>", lambda e, m=mode: self.on_press(e, m))
+            c.bind(f"<B{button}-Motion>", self.on_drag)
+            c.bind(f"<ButtonRelease-{button}>", self.on_release)
+        c.bind("<MouseWheel>", lambda e: self.on_wheel(1 if e.delta > 0 else -1))
+        c.bind("<Button-4>", lambda e: self.on_wheel(1))
+        c.bind("<Button-5>", lambda e: self.on_wheel(-1))
+        r.bind("<KeyPress-s>", lambda e: self.screenshot())
+        r.protocol("WM_DELETE_WINDOW", self.close)
+
+    def canvas_size(self) -> Size:
+        w, h = self.canvas.winfo_width(), self.canvas.winfo_height()
+        if w <= 1 or h <= 1:   # not mapped yet
+            w, h = int(self.canvas["width"]), int(self.canvas["height"])
+        return w, h
+
+    def show_message(self, text: str, error: bool = True, seconds: float = 10.0) -> None:
+        self.message_label.configure(foreground="#c33" if error else "#4a4")
+        self.message_var.set(text)
+        if self._error_job:
+            self.root.after_cancel(self._error_job)
+        self._error_job = self.root.after(int(seconds * 1000), lambda: self.message_var.set(""))
+
+    # Events from the link -----------------------------------------------------------------------
+    def _poll(self) -> None:
+        if self._closed:
+            return
+        frame = None
+        while True:
+            try:
+                ev = self.events.get_nowait()
+            except queue.Empty:
+                break
+            if ev[0] == "frame":
+                frame = ev       # only the newest of a batch is drawn
+            else:
+                self._handle(ev)
+        if frame is not None:
+            self._show_frame(*frame[1:])
+        self._poll_job = self.root.after(POLL_MS, self._poll)
+
+    def _handle(self, ev: tuple) -> None:
+        kind = ev[0]
+        if kind == "connected":
+            hello, datasets, presets = ev[1:]
+            self.connected = True
+            self.gl = hello.capabilities.get("gl", {}).get("renderer", "")
+            self.presets = {p.name: p for p in presets}
+            self.preset_box.configure(values=list(self.presets))
+            comp = hello.capabilities.get("compositing") or COMPOSITING
+            self.compositing_box.configure(values=list(comp))
+            keys = [d["path"] for d in datasets.datasets] + [f"synthetic:{s['kind']}" for s in datasets.synthetic]
+            self.dataset_box.configure(values=keys)
+            key = self.dataset or (keys[0] if keys else None)
+            if key is None:
+                self.show_message("the server offers no datasets")
+            else:
+                self.open_dataset(key)
+            self._update_status()
+        elif kind == "opened":
+            key, info, scene, preset = ev[1:]
+            self.dataset_var.set(key)
+            self.preset_var.set(preset)
+            self.camera = OrbitCamera.from_json(scene.get("camera"))
+            self._adopt_render({**DEFAULT_RENDER, **(scene.get("render") or {})})
+            self.root.title(f"volserve — {info.name} {'×'.join(map(str, info.dims))} {info.dtype}")
+        elif kind == "gl":
+            self.gl = ev[1]
+        elif kind == "saved":
+            path, frame = ev[1:]
+            self.last_saved = Path(path)
+            self.show_message(f"saved {path} ({frame.width}×{frame.height})", error=False)
+        elif kind == "error":
+            if not self.connected:
+                self.status_var.set("not connected")
+            self.show_message(ev[1], seconds=3600 if not self.connected else 10)
+
+    def _show_frame(self, ppm: bytes, header: dict[str, Any], latency: float | None) -> None:
+        photo = tk.PhotoImage(data=ppm, format="PPM")
+        self.canvas.itemconfigure(self.image_item, image=photo)
+        self.photo = photo          # keep a reference, or Tk drops the image
+        self.frames_shown += 1
+        self.last_header = header
+        self._times.append(time.perf_counter())
+        if latency is not None:
+            self._latency = latency
+        self._update_status()
+
+    def fps(self) -> float:
+        t = [x for x in self._times if x > time.perf_counter() - 2.0]
+        return (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 and t[-1] > t[0] else 0.0
+
+    def _update_status(self) -> None:
+        h = self.last_header
+        ms = lambda v: f"{v:.1f} ms" if isinstance(v, (int, float)) else "–"  # noqa: E731
+        parts = [f"render {ms(h.get('render_ms'))}", f"encode {ms(h.get('encode_ms'))}", f"{self.fps():.1f} fps",
+                 f"latency {ms(self._latency)}"]
+        if h:
+            parts.append(f"{h.get('width')}×{h.get('height')} {h.get('quality', '')}")
+        parts.append(f"GL {self.gl or '?'}")
+        self.status_var.set(" · ".join(parts))
+
+    # Controls -----------------------------------------------------------------------------------
+    def open_dataset(self, key: str) -> None:
+        """Open ``PATH`` or ``synthetic:KIND`` and show it (replaces the current scene)."""
+        self.dataset_var.set(key)
+        self.link.open(key, self.canvas_size())
+
+    def _adopt_render(self, render: dict[str, Any]) -> None:
+        self.render.update({k: render[k] for k in ("compositing", "step", "shading") if k in render})
+        self.compositing_var.set(self.render["compositing"])
+        self.step_var.set(float(self.render["step"]))
+        self.shading_var.set(bool(self.render["shading"]))
+
+    def _set_render(self, **changes: Any) -> None:
+        changes = {k: v for k, v in changes.items() if self.render.get(k) != v}
+        if changes:
+            self.render.update(changes)
+            self.link.push({"render": changes})
+
+    def apply_preset(self, name: str) -> None:
+        """Switch to a preset: its TF and the render options it carries."""
+        preset = self.presets.get(name)
+        if preset is None:
+            return
+        self.preset_var.set(name)
+        self._adopt_render(preset.render)
+        self.link.push({"tf": {"preset": name}, "render": dict(preset.render)})
+
+    def screenshot(self) -> None:
+        """Render a still at twice the canvas size and save it as PNG in ``shots_dir``."""
+        path = self.shots_dir / time.strftime("volserve-%Y%m%d-%H%M%S.png")
+        self.link.screenshot(self.canvas_size(), path)
+        self.show_message(f"rendering {path.name}…", error=False)
+
+    # Mouse --------------------------------------------------------------------------------------
+    def on_press(self, event: Any, mode: str) -> None:
+        self._drag = (mode, event.x, event.y)
+
+    def on_drag(self, event: Any) -> None:
+        if self._drag is None:
+            return
+        mode, x, y = self._drag
+        dx, dy = event.x - x, event.y - y
+        self._drag = (mode, event.x, event.y)
+        if mode == "orbit":
+            self.camera.orbit(dx, dy)
+        else:
+            self.camera.pan(dx, dy, self.canvas_size()[1])
+        self.link.push({"camera": self.camera.to_json(), "interacting": True})
+
+    def on_release(self, event: Any) -> None:
+        if self._drag is not None:
+            self._drag = None
+            self.link.push({"camera": self.camera.to_json(), "interacting": False})
+
+    def on_wheel(self, clicks: int) -> None:
+        self.camera.zoom(0.9 ** clicks)
+        self.link.push({"camera": self.camera.to_json(), "interacting": True})
+        if self._wheel_job:
+            self.root.after_cancel(self._wheel_job)
+        self._wheel_job = self.root.after(200, lambda: self.link.push({"interacting": False}))
+
+    def _on_configure(self, event: Any) -> None:
+        self.canvas.coords(self.image_item, event.width // 2, event.height // 2)
+        if self._resize_job:
+            self.root.after_cancel(self._resize_job)
+        self._resize_job = self.root.after(RESIZE_DEBOUNCE_MS, lambda: self.link.resize(self.canvas_size()))
+
+    # Lifetime -----------------------------------------------------------------------------------
+    def run(self) -> None:
+        self.root.mainloop()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for job in (self._poll_job, self._wheel_job, self._resize_job, self._error_job):
+            if job:
+                self.root.after_cancel(job)
+        self.link.stop()
+        self.root.destroy()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m volserve_client.viewer", description=__doc__.splitlines()[0])
+    p.add_argument("url", help="ws://HOST:PORT/ws")
+    p.add_argument("--token", default=None)
+    p.add_argument("--dataset", default=None, help="PATH in the server's data dir, or synthetic:KIND[:SIZE]")
+    p.add_argument("--format", choices=("jpeg", "png"), default="jpeg", help="frame stream format")
+    p.add_argument("--size", default="640x480", help="initial canvas size WxH")
+    p.add_argument("--shots", type=Path, default=None, help="folder for screenshots (default: cwd)")
+    a = p.parse_args(argv)
+    w, _, h = a.size.lower().partition("x")
+    try:
+        root = tk.Tk()
+    except tk.TclError as e:   # no $DISPLAY
+        p.exit(2, f"{p.prog}: cannot open a window: {e}\n")
+    ViewerApp(a.url, a.token, a.dataset, fmt=a.format, size=(int(w), int(h or w)), shots_dir=a.shots,
+              root=root).run()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

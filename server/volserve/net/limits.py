@@ -1,0 +1,132 @@
+"""Server limits: each a named field with the reason for its number.
+
+Defaults suit one GPU serving a handful of people. Override them from a TOML or JSON
+file (``[limits]`` table or top-level keys) and/or ``key=value`` strings from the
+command line; :meth:`Limits.to_json` is what ``server.hello`` reports, so clients can
+adapt instead of discovering limits by failing.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from .errors import LimitExceeded
+
+MiB = 1 << 20
+GiB = 1 << 30
+
+
+@dataclass(frozen=True)
+class Limits:
+    # Largest incoming websocket message. Text requests are a few KiB; the big ones are
+    # binary upload chunks (upload_chunk_bytes + header), so 16 MiB leaves wide margin while
+    # bounding what one message can make the gateway buffer. Larger messages close the
+    # connection with code 1009 (websockets enforces it before we see the bytes).
+    max_message_bytes: int = 16 * MiB
+    # Largest image side: the GL_MAX_TEXTURE_SIZE/viewport floor on the GPUs we target is
+    # 16384, but 4096 is already a 4K screenshot and bounds worker memory per frame.
+    max_image_side: int = 4096
+    # Largest image area: a float32 RGBA raw frame of 4096^2 is 256 MiB, the most we let
+    # one request make the worker allocate and ship.
+    max_image_pixels: int = 4096 * 4096
+    # Largest volume (voxels * bytes per voxel): 1 GiB is a 1024^3 u1 or 512^2x2048 u2,
+    # about what fits as a 3D texture with derived fields beside it on a 8-16 GiB GPU.
+    max_volume_bytes: int = 1 * GiB
+    # Scenes per connection: a viewer needs 1-4 (views, comparisons); 16 catches leaks in
+    # scripts without getting in anyone's way.
+    max_scenes_per_connection: int = 16
+    # Volumes per connection: each may hold up to max_volume_bytes in gateway and worker
+    # memory, so this caps one connection's footprint at 8 GiB in the worst case.
+    max_volumes_per_connection: int = 8
+    # Frame streams per connection: a quad view is 4; more streams share the same worker
+    # and would just slow each other down.
+    max_subscriptions_per_connection: int = 4
+    # Unacknowledged frames per subscription: 2 keeps one frame on the wire while the next
+    # is rendered (pipelining) but never lets a slow reader queue stale frames
+    # (latest wins beyond it).
+    frames_in_flight: int = 2
+    # Upload chunk payload: 1 MiB keeps each binary message far below max_message_bytes and
+    # lets the connection interleave requests (scene edits) between chunks.
+    upload_chunk_bytes: int = 1 * MiB
+    # Concurrent websocket connections: they all share one render worker; past ~64 each
+    # gets too small a share to be interactive, so refuse (HTTP 503) rather than degrade all.
+    max_connections: int = 64
+    # Slow calls (render, volume.open/commit/list) running at once per connection: each
+    # holds a queued still or a loading volume; 32 is far beyond what a viewer needs and
+    # stops a script from queueing unbounded work on the shared worker.
+    max_pending_requests: int = 32
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"limit {f.name} must be a positive integer, got {v!r}")
+        if self.upload_chunk_bytes + 64 * 1024 > self.max_message_bytes:
+            raise ValueError("upload_chunk_bytes must leave room for the header below max_message_bytes")
+
+    # -- construction ---------------------------------------------------------------
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], base: "Limits | None" = None) -> "Limits":
+        """A copy of ``base`` (default: the defaults) with the given fields replaced; unknown keys raise."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown limit {unknown[0]!r}; known: {', '.join(sorted(known))}")
+        return replace(base or cls(), **{k: int(v) for k, v in values.items()})
+
+    @classmethod
+    def from_file(cls, path: str | Path, base: "Limits | None" = None) -> "Limits":
+        """Read limits from a ``.toml`` or ``.json`` file: a ``limits`` table, or top-level keys."""
+        p = Path(path)
+        text = p.read_text()
+        data = tomllib.loads(text) if p.suffix.lower() == ".toml" else json.loads(text)
+        if not isinstance(data, dict):
+            raise ValueError(f"{p}: expected a table of limits")
+        if isinstance(data.get("limits"), dict):
+            data = data["limits"]
+        else:
+            # A server config file may hold other tables ([server], [jobs]); top-level scalars
+            # are limits, tables are someone else's.
+            data = {k: v for k, v in data.items() if not isinstance(v, dict)}
+        return cls.from_mapping(data, base)
+
+    @classmethod
+    def load(cls, config: str | Path | None = None, overrides: Iterable[str] | Mapping[str, Any] = ()) -> "Limits":
+        """Defaults, then the config file, then CLI overrides (``"key=value"`` strings or a mapping)."""
+        limits = cls.from_file(config) if config else cls()
+        if isinstance(overrides, Mapping):
+            return cls.from_mapping(overrides, limits)
+        parsed: dict[str, Any] = {}
+        for item in overrides:
+            key, sep, value = item.partition("=")
+            if not sep:
+                raise ValueError(f"limit override {item!r} must be key=value")
+            parsed[key.strip()] = int(value.strip().replace("_", ""))
+        return cls.from_mapping(parsed, limits)
+
+    def to_json(self) -> dict[str, int]:
+        """The limits as reported by ``server.hello``."""
+        return asdict(self)
+
+    # -- checks ---------------------------------------------------------------------
+    def check_image(self, width: int, height: int, prefix: str = "/params") -> None:
+        """Raise :class:`LimitExceeded` (pointing at the field) if an image is too large."""
+        for name, v in (("width", width), ("height", height)):
+            if v > self.max_image_side:
+                raise LimitExceeded("max_image_side", v, self.max_image_side, path=f"{prefix}/{name}")
+        if width * height > self.max_image_pixels:
+            raise LimitExceeded("max_image_pixels", width * height, self.max_image_pixels, path=f"{prefix}/width")
+
+    def check_volume_bytes(self, nbytes: int, path: str | None = None) -> None:
+        if nbytes > self.max_volume_bytes:
+            raise LimitExceeded("max_volume_bytes", nbytes, self.max_volume_bytes, path=path)
+
+    def check_count(self, limit: str, current: int, path: str | None = None) -> None:
+        """Raise if adding one more object would exceed the named per-connection limit."""
+        maximum = getattr(self, limit)
+        if current + 1 > maximum:
+            raise LimitExceeded(limit, current + 1, maximum, path=path)

@@ -1,0 +1,139 @@
+"""A stand-in for volserve.render.engine.Engine: no GL, solid-colour frames, configurable slowness.
+
+Used by the protocol, gateway and client tests through
+``RenderWorker(engine_factory="fake_engine:FakeEngine")`` (a spawned child imports it by
+name, so this file sits on sys.path as a top-level module) or in-process via
+:class:`InlineBackend`. It checks that every request carries the full contract, so a
+gateway that forgot a field fails here rather than in the real engine.
+
+Triggers (scene content the fake reacts to, for error-path tests):
+* ``render.seed == 666``: raises a ValueError with ``path = "/render/seed"``;
+* ``render.seed == 999``: the process exits hard (a crash on every attempt);
+* ``render.seed == 777``: raises a RuntimeError (an engine bug).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import struct
+import time
+import zlib
+
+import numpy as np
+
+REQUIRED = ("scene_id", "volume", "scene", "versions", "width", "height", "format", "quality", "interactive")
+
+
+class SceneRefused(ValueError):
+    def __init__(self, message: str, path: str) -> None:
+        super().__init__(message)
+        self.path = path
+
+
+def _png(rgba8: np.ndarray) -> bytes:
+    h, w, _ = rgba8.shape
+    raw = b"".join(b"\x00" + rgba8[y].tobytes() for y in range(h))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+
+
+class FakeEngine:
+    """Renders the scene's background colour; sleeps ``base_s + sleep_per_mpix * megapixels``."""
+
+    def __init__(self, sleep_per_mpix: float = 0.0, base_s: float = 0.0) -> None:
+        self.sleep_per_mpix = sleep_per_mpix
+        self.base_s = base_s
+        self.renders = 0
+        self.scenes: set[str] = set()
+        self.volumes: set[str] = set()
+        self.dropped_scenes: list[str] = []
+        self.dropped_volumes: list[str] = []
+
+    def info(self) -> dict:
+        return {"renderer": "fake", "vendor": "volserve tests", "version": "0.0"}
+
+    def render(self, req: dict) -> tuple[dict, bytes]:
+        missing = [k for k in REQUIRED if k not in req]
+        assert not missing, f"render request lacks {missing}"
+        assert set(req["volume"]) == {"key", "spec"}, req["volume"]
+        assert "volume" not in req["scene"], "scene JSON must come without its volume id"
+        render = req["scene"].get("render", {})
+        seed = render.get("seed")
+        if seed == 666:
+            raise SceneRefused("the fake engine refuses seed 666", "/render/seed")
+        if seed == 777:
+            raise RuntimeError("fake engine bug")
+        if seed == 999:
+            os._exit(3)
+        w, h = int(req["width"]), int(req["height"])
+        if req["interactive"]:
+            scale = render.get("interactive", {}).get("scale", 0.5)
+            w, h = max(1, int(w * scale)), max(1, int(h * scale))
+        t0 = time.perf_counter()
+        time.sleep(self.base_s + self.sleep_per_mpix * w * h / 1e6)
+        colour = np.asarray(render.get("background", [0.25, 0.5, 0.75, 1.0]), dtype=np.float32)
+        img = np.empty((h, w, 4), dtype=np.float32)
+        img[...] = colour
+        t1 = time.perf_counter()
+        fmt = req["format"]
+        if fmt == "raw":
+            payload, dtype = img.astype("<f4").tobytes(), "float32"
+        elif fmt == "png":
+            payload, dtype = _png((np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)), "uint8"
+        else:
+            payload, dtype = f"fake-{fmt}:{w}x{h}".encode(), "uint8"
+        self.renders += 1
+        self.scenes.add(req["scene_id"])
+        self.volumes.add(req["volume"]["key"])
+        header = {"width": w, "height": h, "format": fmt, "channels": 4, "dtype": dtype,
+                  "render_ms": round((t1 - t0) * 1e3, 3), "encode_ms": round((time.perf_counter() - t1) * 1e3, 3)}
+        return header, payload
+
+    def drop_scene(self, scene_id: str) -> None:
+        self.scenes.discard(scene_id)
+        self.dropped_scenes.append(scene_id)
+
+    def drop_volume(self, key: str) -> None:
+        self.volumes.discard(key)
+        self.dropped_volumes.append(key)
+
+    def stats(self) -> dict:
+        return {"renders": self.renders, "scenes": sorted(self.scenes), "volumes": sorted(self.volumes),
+                "dropped_scenes": list(self.dropped_scenes), "dropped_volumes": list(self.dropped_volumes),
+                "pid": os.getpid()}
+
+
+class InlineBackend:
+    """The RenderBackend interface over an in-process FakeEngine (no child process), for sans-socket tests.
+
+    Engine exceptions are translated the way the worker proxy translates them.
+    """
+
+    def __init__(self, engine: FakeEngine | None = None) -> None:
+        self.engine = engine or FakeEngine()
+        self.info = self.engine.info()
+        self.alive = True
+
+    async def render(self, request: dict) -> tuple[dict, bytes]:
+        from volserve.render.worker import EngineFailure, EngineValueError
+        try:
+            return self.engine.render(request)
+        except ValueError as e:
+            raise EngineValueError(str(e), getattr(e, "path", None), type(e).__name__) from None
+        except Exception as e:
+            raise EngineFailure(f"{type(e).__name__}: {e}", "") from None
+
+    async def drop_scene(self, scene_id: str) -> None:
+        self.engine.drop_scene(scene_id)
+
+    async def drop_volume(self, key: str) -> None:
+        self.engine.drop_volume(key)
+
+    async def stats(self) -> dict:
+        await asyncio.sleep(0)
+        return self.engine.stats()
