@@ -178,6 +178,8 @@ class AsyncClient:
         self._pending: dict[Any, asyncio.Future] = {}
         self._request_frames: dict[Any, Frame] = {}
         self._streams: dict[str, asyncio.Queue] = {}
+        # Frames still in flight when a stream is unsubscribed must not re-create its queue.
+        self._closed_streams: set[str] = set()
         #: replies that match no pending request (errors with id null: garbage, bad chunks)
         self.orphans: asyncio.Queue[dict] = asyncio.Queue()
         #: server notifications other than frames.error
@@ -271,6 +273,8 @@ class AsyncClient:
         if header.get("request") is not None:
             self._request_frames[header["request"]] = Frame(header, payload)
         elif header.get("subscription") is not None:
+            if header["subscription"] in self._closed_streams:
+                return
             self._stream_queue(header["subscription"]).put_nowait(Frame(header, payload))
 
     # -- calling -------------------------------------------------------------------
@@ -430,6 +434,7 @@ class AsyncClient:
 
     async def unsubscribe(self, subscription: "Subscription | str") -> None:
         sid = _id(subscription)
+        self._closed_streams.add(sid)
         await self.call("frames.unsubscribe", {"subscription": sid})
         q = self._streams.pop(sid, None)
         if q is not None:

@@ -76,6 +76,9 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
+    import logging
+    logging.basicConfig(level=os.environ.get("VOLSERVE_LOG", "INFO"),
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     from .net.gateway import run_server
     return run_server(host=args.host, port=args.port, data_dir=Path(args.data_dir) if args.data_dir else None,
                       state_dir=Path(args.state_dir), token=args.token, config=args.config) or 0

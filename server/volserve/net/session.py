@@ -542,6 +542,8 @@ class Session:
         for p in ("tf", "lights", "render"):
             if p in params:
                 parts[p] = params[p]
+        if "tf" not in parts and vol.loaded.default_tf is not None:
+            parts["tf"] = copy.deepcopy(vol.loaded.default_tf)
         check_scene(parts)
         scene = SceneState(new_id("s"), vol.id, copy.deepcopy(parts))
         self.scenes[scene.id] = scene

@@ -13,6 +13,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..tf.auto import auto_tf
 from ..volume import Volume
 from .errors import FileNotFound, InvalidParams, PathOutsideDataDir
 
@@ -36,13 +37,16 @@ class LoadedVolume:
     info: dict
     extent: tuple[float, float, float]
     nbytes: int
+    #: The first TF a scene of this volume gets when it names none (tf/auto.py).
+    default_tf: dict | None = None
 
 
 def _describe(load: Callable[[], Volume]) -> LoadedVolume:
     """Load, describe, histogram — in a worker thread; the voxels are dropped afterwards."""
     vol = load()
     info = {**vol.describe(), "histogram": histogram(vol)}
-    return LoadedVolume(info, tuple(float(e) for e in vol.extent), vol.nbytes)  # type: ignore[arg-type]
+    return LoadedVolume(info, tuple(float(e) for e in vol.extent), vol.nbytes,  # type: ignore[arg-type]
+                        default_tf=auto_tf(vol))
 
 
 @dataclass

@@ -79,7 +79,8 @@ class Engine:
         fmt = req.get("format", "jpeg")
         payload = encode_frame(img, fmt, quality=int(req.get("quality", 90)))
         t2 = time.perf_counter()
-        header = {"width": img.shape[1], "height": img.shape[0], "format": fmt, "channels": 4,
+        header = {"width": img.shape[1], "height": img.shape[0], "format": fmt,
+                  "channels": 3 if fmt == "jpeg" else 4,
                   "dtype": "float32" if fmt == "raw" else ("float16" if fmt == "exr" else "uint8"),
                   "render_ms": round((t1 - t0) * 1e3, 3), "encode_ms": round((t2 - t1) * 1e3, 3)}
         return header, payload
