@@ -56,7 +56,7 @@ def test_typed_results(server):
             v = await c.update_scene(scene, camera={"fov": 45})
             assert isinstance(v, SceneVersion) and v.changed == ["camera"] and v.version > scene.version
             again = await c.get_scene(scene)
-            assert again.scene["camera"]["fov"] == 45 and again.scene["render"] == {"compositing": "mip"}
+            assert again.scene["camera"]["fov"] == 45 and again.scene["render"]["compositing"] == "mip" and again.scene["render"]["step"] == 0.5
             assert again.versions["camera"] == v.version and again.versions["render"] == scene.versions["render"]
             same = await c.update_scene(scene, camera={"fov": 45})      # no change: no new version
             assert same.changed == [] and same.version == v.version

@@ -140,15 +140,19 @@ class SceneState:
         return {"volume": self.volume_id, **copy.deepcopy(self.parts)}
 
 
-def check_scene(parts: dict[str, Any], prefix: str = "/params") -> None:
+def check_scene(parts: dict[str, Any], prefix: str = "/params") -> dict[str, Any]:
     """Semantic checks the schema cannot express (camera up parallel to the view, unknown
     preset, bad basis parameters), by building the renderer's own Scene from the JSON.
+
+    Returns:
+        The normalised parts (defaults filled in, presets expanded), so scene.get shows
+        what is rendered and an update equal in substance changes no version.
 
     Raises:
         InvalidParams: with the path of the offending field.
     """
     try:
-        Scene.from_json(parts)
+        return Scene.from_json(parts).to_json()
     except SceneError as e:
         # The scene model's messages may start with their own relative pointer; we give the full one.
         text = re.sub(r"^/[^\s:]*: ", "", str(e))
@@ -544,7 +548,7 @@ class Session:
                 parts[p] = params[p]
         if "tf" not in parts and vol.loaded.default_tf is not None:
             parts["tf"] = copy.deepcopy(vol.loaded.default_tf)
-        check_scene(parts)
+        parts = check_scene(parts)
         scene = SceneState(new_id("s"), vol.id, copy.deepcopy(parts))
         self.scenes[scene.id] = scene
         return self._scene_result(scene)
@@ -556,7 +560,7 @@ class Session:
         scene = self._scene(params["id"], "/params/id")
         update = {p: copy.deepcopy(params[p]) for p in PARTS if p in params}
         new_parts = scene.merged(update)
-        check_scene(new_parts)
+        new_parts = check_scene(new_parts)
         changed = scene.apply(new_parts)
         now = time.monotonic()
         if "interacting" in params:
