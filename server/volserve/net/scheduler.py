@@ -207,6 +207,12 @@ class FrameStream:
         self.closed = False
         self._still_timer: asyncio.TimerHandle | None = None
         self._last_quality_interactive = False
+        self._rendering_interactive = False
+        # The still is due but an interactive frame is still queued or rendering: show that
+        # one first and refine after it. Converting it into a still instead would make
+        # every frame a still once the worker is busier than still_delay (a feedback loop:
+        # stills are slower, so the next update also waits past still_delay).
+        self._still_after_frame = False
 
     # -- events from the session ----------------------------------------------------
     def mark_dirty(self, interactive: bool) -> None:
@@ -217,6 +223,7 @@ class FrameStream:
             self.dropped += 1
         self.dirty = True
         self.want_interactive = interactive
+        self._still_after_frame = False
         if interactive:
             self._arm_still_timer()
         else:
@@ -262,6 +269,7 @@ class FrameStream:
             self._on_error(e, {})
             return None
         self.rendering = True
+        self._rendering_interactive = interactive
         self.seq += 1
         seq = self.seq
         fields = {**fields, "seq": seq, "quality": "interactive" if interactive else "still"}
@@ -278,6 +286,10 @@ class FrameStream:
         self._last_quality_interactive = interactive
         self._send({"type": "frame", "subscription": self.subscription, **header, **fields,
                     "dropped": self.dropped}, payload)
+        if self._still_after_frame and not self.dirty:
+            self._still_after_frame = False
+            self.dirty = True
+            self.want_interactive = False
         self._scheduler.wake()
 
     def _failed(self, fields: dict, exc: BaseException) -> None:
@@ -301,9 +313,10 @@ class FrameStream:
         self._still_timer = None
         if self.closed:
             return
-        if self.dirty:
-            self.want_interactive = False  # the pending frame becomes the still
-        else:
+        if (self.dirty and self.want_interactive) or (self.rendering and self._rendering_interactive):
+            self._still_after_frame = True
+            return
+        if self.dirty or self._last_quality_interactive:
             self.dirty = True
             self.want_interactive = False
-        self._scheduler.wake()
+            self._scheduler.wake()
