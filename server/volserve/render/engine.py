@@ -91,7 +91,7 @@ class Engine:
     def drop_volume(self, key: str) -> None:
         vol = self.volumes.pop(key, None)
         if vol is not None:
-            v = vol.version
+            v = vol.version  # unique among all versions in the process (versions.py)
             self.renderer.cache.drop(lambda kind, k: k == v or (isinstance(k, tuple) and v in k))
 
     def stats(self) -> dict:

@@ -7,15 +7,14 @@ bumped in exactly one place, :meth:`Scene.update`.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
 from ..tf import TransferFunction
+from ..versions import next_version
 from .camera import Camera, CameraError
 from .options import OptionsError, RenderOptions
 
-_versions = itertools.count(1)
 PARTS = ("camera", "tf", "lights", "render")
 
 
@@ -38,7 +37,7 @@ class Scene:
     tf: TransferFunction
     lights: list[dict] = field(default_factory=list)
     render: RenderOptions = field(default_factory=RenderOptions)
-    versions: dict[str, int] = field(default_factory=lambda: {p: next(_versions) for p in PARTS})
+    versions: dict[str, int] = field(default_factory=lambda: {p: next_version() for p in PARTS})
 
     @classmethod
     def from_json(cls, obj: dict, default_camera: Camera | None = None) -> "Scene":
@@ -75,7 +74,7 @@ class Scene:
         for name, value in new.items():
             if value != getattr(self, name):
                 setattr(self, name, value)
-                self.versions[name] = next(_versions)   # the one place versions move
+                self.versions[name] = next_version()   # the one place versions move
                 changed.add(name)
         return changed
 

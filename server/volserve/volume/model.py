@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..versions import next_version
+
 #: dtypes a volume may hold; everything else is converted by the readers.
 SUPPORTED_DTYPES = (np.dtype("u1"), np.dtype("u2"), np.dtype("i2"), np.dtype("f4"))
-
-_versions = itertools.count(1)
-
 
 class VolumeError(ValueError):
     """A volume could not be read or built; the message names the file and the problem."""
@@ -34,7 +32,7 @@ class Volume:
     #: Non-finite voxels replaced at load (0 for integer data).
     nonfinite_replaced: int = 0
     #: Bumped only by :meth:`replace_data`: resources key on it.
-    version: int = field(default_factory=lambda: next(_versions))
+    version: int = field(default_factory=next_version)
 
     def __post_init__(self) -> None:
         if self.data.ndim != 3:
@@ -78,7 +76,7 @@ class Volume:
         """Swap the voxels in place (e.g. after an upload); the one place the version is bumped."""
         self.data = np.ascontiguousarray(data)
         self.__post_init__()
-        self.version = next(_versions)
+        self.version = next_version()
 
     def describe(self) -> dict:
         """JSON-ready summary used by ``volume.info``."""
