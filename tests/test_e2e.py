@@ -47,7 +47,8 @@ def server(tmp_path_factory):
     state = tmp_path_factory.mktemp("state")
     env = {**os.environ, "PYTHONPATH": f"{ROOT / 'server'}{os.pathsep}{ROOT / 'client'}"}
     proc = subprocess.Popen([sys.executable, "-m", "volserve", "serve", "--host", "127.0.0.1", "--port", str(port),
-                             "--data-dir", str(DATASETS), "--state-dir", str(state), "--token", TOKEN],
+                             "--data-dir", str(DATASETS), "--state-dir", str(state), "--token", TOKEN,
+                             "--limit", "max_image_side=2048"],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
@@ -97,6 +98,7 @@ def test_list_open_and_render_every_format(server):
     async def go():
         async with await AsyncClient.connect(url, token=TOKEN) as c:
             hello = await c.hello()
+            assert hello.capabilities["limits"]["max_image_side"] == 2048, "--limit reaches server.hello"
             assert "llvmpipe" in hello.capabilities["gl"]["renderer"] or hello.capabilities["gl"]["renderer"]
             listing = await c.list_volumes()
             names = {d["path"] for d in listing.datasets}

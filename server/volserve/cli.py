@@ -81,7 +81,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     from .net.gateway import run_server
     return run_server(host=args.host, port=args.port, data_dir=Path(args.data_dir) if args.data_dir else None,
-                      state_dir=Path(args.state_dir), token=args.token, config=args.config) or 0
+                      state_dir=Path(args.state_dir), token=args.token, config=args.config,
+                      limit_overrides=args.limit or ()) or 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -102,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--data-dir", default=os.environ.get("VOLSERVE_DATA_DIR"))
     s.add_argument("--state-dir", default=os.environ.get("VOLSERVE_STATE_DIR", "state"))
     s.add_argument("--token", default=os.environ.get("VOLSERVE_TOKEN"))
-    s.add_argument("--config", default=None, help="TOML/JSON file overriding limits")
+    s.add_argument("--config", default=None, help="TOML/JSON file overriding limits (deploy/CONFIG.md)")
+    s.add_argument("--limit", action="append", metavar="NAME=VALUE", help="override one limit (repeatable)")
     s.set_defaults(fn=cmd_serve)
 
     r = sub.add_parser("render", help="render one image without a server")
