@@ -40,15 +40,25 @@ class RpcError(Exception):
 
     Args:
         message: text a person can act on; defaults to the class's ``default_message``.
-        data: extra machine-readable fields (``path``, ``reason``, ``limit``...).
+        data: extra machine-readable fields (``limit``, ``error_id``...).
+        path: JSON pointer of the offending field (``data.path``).
+        reason: a short machine-readable cause (``data.reason``).
     """
 
     code: ClassVar[int] = -32000
     default_message: ClassVar[str] = "server error"
+    #: JSON pointer used when the raiser gives none (e.g. ``/params/path`` for file errors).
+    default_path: ClassVar[str | None] = None
 
-    def __init__(self, message: str | None = None, data: dict[str, Any] | None = None) -> None:
+    def __init__(self, message: str | None = None, data: dict[str, Any] | None = None, *,
+                 path: str | None = None, reason: str | None = None) -> None:
         self.message = message or self.default_message
         self.data: dict[str, Any] = dict(data or {})
+        path = path if path is not None else self.default_path
+        if path is not None:
+            self.data["path"] = path
+        if reason is not None:
+            self.data["reason"] = reason
         #: id of the request this error answers, when the parser could read it.
         self.request_id: str | int | None = None
         super().__init__(self.message)
@@ -78,12 +88,6 @@ class InvalidRequest(RpcError):
     code = -32600
     default_message = "not a JSON-RPC 2.0 request"
 
-    def __init__(self, message: str | None = None, path: str | None = None,
-                 data: dict[str, Any] | None = None) -> None:
-        d = dict(data or {})
-        if path is not None:
-            d["path"] = path
-        super().__init__(message, d)
 
 
 class MethodNotFound(RpcError):
@@ -104,15 +108,6 @@ class InvalidParams(RpcError):
 
     code = -32602
     default_message = "invalid params"
-
-    def __init__(self, message: str | None = None, path: str | None = None, reason: str | None = None,
-                 data: dict[str, Any] | None = None) -> None:
-        d = dict(data or {})
-        if path is not None:
-            d["path"] = path
-        if reason is not None:
-            d["reason"] = reason
-        super().__init__(message, d)
 
 
 class InternalError(RpcError):
@@ -140,12 +135,9 @@ class UnknownId(RpcError):
 
     def __init__(self, kind: str | None = None, ident: Any = None, path: str | None = None,
                  message: str | None = None, data: dict[str, Any] | None = None) -> None:
-        d = dict(data or {})
-        if path is not None:
-            d["path"] = path
         if message is None and kind is not None:
             message = f"unknown {kind} id {ident!r} (ids belong to the connection that created them)"
-        super().__init__(message, d)
+        super().__init__(message, data, path=path)
 
 
 class LimitExceeded(RpcError):
@@ -158,73 +150,41 @@ class LimitExceeded(RpcError):
         d = dict(data or {})
         if limit is not None:
             d.update(limit=limit, value=value, max=maximum)
-        if path is not None:
-            d["path"] = path
         if message is None and limit is not None:
             message = f"{limit} exceeded: {value} > {maximum} (server.hello lists the limits)"
-        super().__init__(message, d)
+        super().__init__(message, d, path=path)
 
 
 class PathOutsideDataDir(RpcError):
     code = -32003
     default_message = "path is outside the data directory"
 
-    def __init__(self, message: str | None = None, path: str | None = "/params/path",
-                 data: dict[str, Any] | None = None) -> None:
-        d = dict(data or {})
-        if path is not None:
-            d["path"] = path
-        super().__init__(message, d)
+    default_path = "/params/path"
 
 
 class FileNotFound(RpcError):
     code = -32004
     default_message = "file not found in the data directory"
 
-    def __init__(self, message: str | None = None, path: str | None = "/params/path",
-                 data: dict[str, Any] | None = None) -> None:
-        d = dict(data or {})
-        if path is not None:
-            d["path"] = path
-        super().__init__(message, d)
+    default_path = "/params/path"
 
 
 class BadVolume(RpcError):
     code = -32005
     default_message = "volume could not be read"
 
-    def __init__(self, message: str | None = None, path: str | None = None,
-                 data: dict[str, Any] | None = None) -> None:
-        d = dict(data or {})
-        if path is not None:
-            d["path"] = path
-        super().__init__(message, d)
 
 
 class RenderFailed(RpcError):
     code = -32006
     default_message = "render failed"
 
-    def __init__(self, message: str | None = None, path: str | None = None, reason: str | None = None,
-                 data: dict[str, Any] | None = None) -> None:
-        d = dict(data or {})
-        if path is not None:
-            d["path"] = path
-        if reason is not None:
-            d["reason"] = reason
-        super().__init__(message, d)
 
 
 class UploadError(RpcError):
     code = -32007
     default_message = "upload incomplete or inconsistent"
 
-    def __init__(self, message: str | None = None, path: str | None = None,
-                 data: dict[str, Any] | None = None) -> None:
-        d = dict(data or {})
-        if path is not None:
-            d["path"] = path
-        super().__init__(message, d)
 
 
 ERRORS_BY_CODE: dict[int, type[RpcError]] = {
@@ -247,7 +207,8 @@ def from_wire(error: dict[str, Any]) -> RpcError:
     # Bypass the subclasses' convenience constructors: the wire form already holds the
     # final message and data, and rebuilding them would reword the message.
     exc = (cls or RpcError).__new__(cls or RpcError)
-    RpcError.__init__(exc, message, data)
+    Exception.__init__(exc, message)
+    exc.message, exc.data, exc.request_id = message or exc.default_message, dict(data), None
     if cls is None:
         exc.code = code if isinstance(code, int) else RpcError.code  # type: ignore[misc]
     return exc
