@@ -44,6 +44,39 @@ uniform ivec3 u_brick_dims;
 
 vec4 lut(float s) { return texture(u_lut, vec2(s * u_lut_scale + u_lut_offset, 0.5)); }
 
+#ifdef SKIP_EMPTY
+// The part of [t.x, t.y] that crosses bricks the TF does not make transparent: a 3D DDA
+// (Amanatides & Woo) over the EmptySpaceMap. Samples outside it have tau = 0 exactly, so
+// trimming the march to it leaves the image unchanged. Trimming once per ray, instead of
+// testing bricks inside the sample loop, keeps the loop branch-free: on SIMD hardware
+// (llvmpipe's 8-wide lanes, GPU warps) a per-sample skip only pays when every lane skips.
+vec2 occupied_interval(vec3 o, vec3 d, vec3 invd, vec2 t) {
+    vec3 cell = u_brick * u_spacing;                    // brick edge, world units
+    vec3 grid0 = -0.5 * (u_dims - 1.0) * u_spacing;     // world position of voxel index 0
+    vec3 p = o + t.x * d;
+    ivec3 b = clamp(ivec3(floor((p - grid0) / cell)), ivec3(0), u_brick_dims - 1);
+    ivec3 stepb = ivec3(sign(d));
+    vec3 tmax = (grid0 + (vec3(b) + vec3(greaterThan(d, vec3(0.0)))) * cell - o) * invd;
+    tmax = mix(tmax, vec3(1e30), equal(stepb, ivec3(0)));
+    vec3 tdelta = abs(cell * invd);
+    float t_cur = t.x, first = 1e30, last = -1e30;
+    int n = u_brick_dims.x + u_brick_dims.y + u_brick_dims.z + 3;
+    for (int i = 0; i < n; ++i) {
+        float t_exit = min(min(tmax.x, tmax.y), tmax.z);
+        if (texelFetch(u_empty, b, 0).r < 0.5) {
+            first = min(first, t_cur);
+            last = max(last, min(t_exit, t.y));
+        }
+        if (t_exit >= t.y) break;
+        if (tmax.x <= tmax.y && tmax.x <= tmax.z) { b.x += stepb.x; t_cur = tmax.x; tmax.x += tdelta.x; }
+        else if (tmax.y <= tmax.z) { b.y += stepb.y; t_cur = tmax.y; tmax.y += tdelta.y; }
+        else { b.z += stepb.z; t_cur = tmax.z; tmax.z += tdelta.z; }
+        if (any(lessThan(b, ivec3(0))) || any(greaterThanEqual(b, u_brick_dims))) break;
+    }
+    return vec2(first, last);
+}
+#endif
+
 void main() {
     vec3 o, d;
     primary_ray(o, d);
@@ -98,32 +131,22 @@ void main() {
     float depth = 0.0;    // optical depth: the order-independent sum of Eq. 2.28
 #endif
     int k = 0;
+    float t_last = t.y;
 #ifdef SKIP_EMPTY
-    int k_brick_end = 0;   // first sample index past the brick last checked
-    vec3 half_n = 0.5 * (u_dims - 1.0);
+    vec2 occ = occupied_interval(o, d, invd, t);
+    if (occ.x > occ.y) { frag = u_background; return; }   // only transparent bricks on this ray
+    // Start one sample early and stop one segment late: occ comes from brick faces whose
+    // t differs from the box's by rounding, and an extra sample in an empty brick adds 0.
+    k = max(0, int(floor((occ.x - t.x) / u_step - j)) - 1);  // same sample grid as the full ray
+    t_last = occ.y;
 #endif
     for (int it = 0; it < u_max_steps; ++it) {
         float seg0 = t.x + float(k) * u_step;
         if (seg0 >= t.y || T < u_ert) break;
         float ts = min(t.x + (float(k) + j) * u_step, t.y);
+        if (seg0 > t_last) break;
         vec3 p = o + ts * d;
         vec3 tc = p * u_inv_extent + 0.5;
-#ifdef SKIP_EMPTY
-        if (k >= k_brick_end) {
-            // Entering a brick: one fetch of the empty-space map per brick, not per sample.
-            vec3 xi = tc * u_dims - 0.5;                       // continuous voxel index
-            ivec3 b = clamp(ivec3(floor(xi / u_brick)), ivec3(0), u_brick_dims - 1);
-            vec3 lo = (vec3(b) * u_brick - half_n) * u_spacing;
-            vec3 hi = (vec3(b + 1) * u_brick - half_n) * u_spacing;
-            float tb = box_interval(o, invd, lo, hi).y;
-            k_brick_end = max(k + 1, int(ceil((tb - t.x) / u_step - j)));
-            if (texelFetch(u_empty, b, 0).r > 0.5) {
-                // Skipped samples have tau = 0 exactly: the result equals the unskipped loop.
-                k = k_brick_end;
-                continue;
-            }
-        }
-#endif
         float seg1 = min(seg0 + u_step, t.y);
         float len = seg1 - seg0;
         vec4 c = lut(texture(u_volume, tc).r);

@@ -195,14 +195,31 @@ def test_nan_and_inf_in_float_volume(renderer):
     assert np.isfinite(img).all()
 
 
-def test_empty_space_skipping_is_exact(renderer):
-    """Skipping bricks the TF makes transparent changes no pixel."""
-    vol = make_synthetic({"kind": "phantom", "size": 64})
+@pytest.mark.parametrize("case", ["phantom", "constant", "axis-aligned", "odd-dims"])
+def test_empty_space_skipping_is_exact(renderer, case):
+    """Trimming rays to the bricks the TF does not make transparent changes no pixel.
+
+    The constant and axis-aligned cases have rays leaving through faces that are also brick
+    faces (where brick and box intersections differ by rounding), odd dims a partial last brick.
+    """
+    if case == "constant":
+        vol = _homogeneous(n=16)
+    elif case == "odd-dims":
+        vol = Volume(make_synthetic({"kind": "phantom", "size": 64}).data[:37, 5:50, :61].copy(), spacing=(1, 1.3, 0.8))
+    else:
+        vol = make_synthetic({"kind": "phantom", "size": 64})
     lo, hi = vol.value_range
-    tf = {"points": [{"x": lo, "rgba": [0, 0, 0, 0]}, {"x": lo + 0.3 * (hi - lo), "rgba": [0, 0, 0, 0]},
-                     {"x": lo + 0.35 * (hi - lo), "rgba": [1, 0.6, 0.2, 0.3]}, {"x": hi, "rgba": [1, 1, 1, 0.5]}]}
-    a = renderer.render(scene(vol, tf, skip_empty=True), vol, W, H)
-    b = renderer.render(scene(vol, tf, skip_empty=False), vol, W, H)
+    if hi <= lo:
+        tf = ramp_tf(0.0, 1.0)
+    else:
+        tf = {"points": [{"x": lo, "rgba": [0, 0, 0, 0]}, {"x": lo + 0.3 * (hi - lo), "rgba": [0, 0, 0, 0]},
+                         {"x": lo + 0.35 * (hi - lo), "rgba": [1, 0.6, 0.2, 0.3]}, {"x": hi, "rgba": [1, 1, 1, 0.5]}]}
+    cams = {"axis-aligned": Camera(position=(0, 0, 10), target=(0, 0, 0), projection="orthographic", height=2.5)}
+    def render(skip):
+        sc = Scene.from_json({"tf": tf, "render": {"skip_empty": skip, "ert": 0.0}},
+                             default_camera=cams.get(case, cam(vol)))
+        return renderer.render(sc, vol, W, H)
+    a, b = render(True), render(False)
     assert a[..., 3].max() > 0.2
     np.testing.assert_allclose(a, b, atol=1e-5)
 
