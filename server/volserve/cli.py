@@ -127,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--dataset", action="append", help="path or synthetic:KIND[:SIZE] (repeatable)")
     b.add_argument("--sizes", default="256,512")
     b.add_argument("--steps", default="0.5,1,2")
-    b.add_argument("--compositing", default="extinction")
+    b.add_argument("--compositing", default="extinction", help="comma-separated forms, e.g. extinction,alpha")
     b.add_argument("--repeat", type=int, default=5)
     b.add_argument("--ref-pixels", type=int, default=2048, help="pixels sampled for the float64 reference")
     b.add_argument("--no-vtk", action="store_true")
