@@ -240,3 +240,37 @@ def test_precomputed_gradients_close_to_on_the_fly(renderer):
     a = renderer.render(scene(vol, ramp_tf(0.0, 1.0), shading=True), vol, W, H)
     b = renderer.render(scene(vol, ramp_tf(0.0, 1.0), shading=True, gradients="precomputed"), vol, W, H)
     assert error_metrics(a, b)["rmse"] < 2e-2
+
+
+def test_sixteen_bit_data_in_a_narrow_part_of_its_range(renderer):
+    """12-bit CT in 16-bit storage, TF over 100 of 65535 values: R16 filtering keeps it exact."""
+    base = ball(n=32).data
+    vol = Volume((1000 + base * 100).astype(np.uint16), spacing=(0.7, 0.7, 2.0))
+    tf = ramp_tf(1000.0, 1100.0)
+    sc = scene(vol, tf, step=0.5)
+    img = renderer.render(sc, vol, W, H)
+    ref = render_reference(sc, vol, W, H)
+    assert ref[..., 3].max() > 0.2
+    m = error_metrics(img, ref)
+    assert m["max_abs"] < 3e-3 and m["rmse"] < 2e-4, m
+
+
+def test_high_frequency_tf(renderer):
+    """A TF with ten narrow opacity spikes: GL matches the same-sample reference, and the
+    error against the ground truth falls as the step shrinks (no aliasing floor)."""
+    vol = ball(n=40)
+    pts = [{"x": 0.0, "rgba": [0, 0, 0, 0]}]
+    for i in range(10):
+        c = 0.05 + 0.09 * i
+        pts += [{"x": c - 0.01, "rgba": [1, 0.3 * (i % 3), 0.1 * i, 0]}, {"x": c, "rgba": [1, 0.3 * (i % 3), 0.1 * i, 0.6]},
+                {"x": c + 0.01, "rgba": [1, 0.3 * (i % 3), 0.1 * i, 0]}]
+    pts.append({"x": 1.0, "rgba": [0, 0, 0, 0]})
+    tf = {"points": pts, "domain": [0, 1]}
+    same = scene(vol, tf, step=0.5, jitter=True)
+    img = renderer.render(same, vol, W, H)
+    assert error_metrics(img, render_reference(same, vol, W, H))["max_abs"] < 3e-3
+    gt = render_reference(same, vol, W, H, step=1 / 16, jitter="midpoint")
+    errs = [error_metrics(renderer.render(scene(vol, tf, step=s, jitter=False), vol, W, H), gt)["rmse"]
+            for s in (2.0, 0.5, 0.125)]
+    assert errs[0] > errs[1] > errs[2], errs
+    assert errs[2] < 0.25 * errs[0]
