@@ -44,6 +44,11 @@ def test_edits_rebuild_only_what_they_invalidate():
     assert step({"render": {"gradients": "precomputed"}}) == {"program": 1, "gradient_field": 1}
     # Going back reuses the cached program.
     assert step({"render": {"shading": False, "gradients": "on_the_fly"}}) == {}
+    # A drag alternates interactive and still frames: two targets, then only hits.
+    before = dict(r.cache.builds)
+    for interactive in (True, False, True, False):
+        r.render(sc, vol, 32, 32, interactive=interactive)
+    assert _delta(before, dict(r.cache.builds)) == {"frame_target": 1}
     # An update equal to the current state changes no version.
     v = dict(sc.versions)
     assert sc.update({"camera": sc.camera.to_json()}) == set() and sc.versions == v

@@ -23,7 +23,6 @@ class Renderer:
         self.ctx = ctx or gl_context()
         self.cache = ResourceCache()
         self.raycast = RaycastPass(self.ctx)
-        self._fbo: moderngl.Framebuffer | None = None
         self.frames = 0
 
     # -- resources (each one: key from input versions, build only on a miss) --------------
@@ -77,15 +76,9 @@ class Renderer:
         return self.cache.get("program", (pplan.shader, pplan.defines), build)
 
     def _target(self, width: int, height: int) -> moderngl.Framebuffer:
-        fbo = self._fbo
-        if fbo is None or fbo.width != width or fbo.height != height:
-            if fbo is not None:
-                fbo.color_attachments[0].release()
-                fbo.release()
-            color = self.ctx.texture((width, height), 4, dtype="f4")
-            fbo = self._fbo = self.ctx.framebuffer(color_attachments=[color])
-            self.cache.builds["frame_target"] += 1
-        return fbo
+        # Cached per size: a drag alternates interactive and still sizes, and reallocating
+        # the float target on every switch would sit on the per-frame path.
+        return self.cache.get("frame_target", (width, height), lambda: _FrameTarget(self.ctx, width, height)).fbo
 
     # -- frames -------------------------------------------------------------------------
     def render(self, scene: Scene, volume: Volume, width: int, height: int, interactive: bool = False,
@@ -124,3 +117,15 @@ class Renderer:
 
     def stats(self) -> dict:
         return {**self.cache.stats(), "frames": self.frames}
+
+
+class _FrameTarget:
+    """A float RGBA render target; ``release`` frees the texture with the framebuffer."""
+
+    def __init__(self, ctx: moderngl.Context, width: int, height: int) -> None:
+        self.color = ctx.texture((width, height), 4, dtype="f4")
+        self.fbo = ctx.framebuffer(color_attachments=[self.color])
+
+    def release(self) -> None:
+        self.fbo.release()
+        self.color.release()
