@@ -1,0 +1,42 @@
+"""The benchmark commands run and keep their JSON contract; VTK sees the same scene we do."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import pytest
+
+from volserve.bench import render as bench_render
+from volserve.bench.report import render_table
+from volserve.bench.vtk_peer import available as vtk_available
+
+KEYS = {"renderer", "dataset", "width", "height", "step", "compositing", "ms_median", "rmse", "max_abs", "psnr"}
+
+
+def _args(**kw) -> argparse.Namespace:
+    base = dict(json=True, dataset=["synthetic:marschner_lobb"], sizes="32", steps="1", compositing="extinction,alpha",
+                repeat=1, ref_pixels=128, no_vtk=True)
+    return argparse.Namespace(**{**base, **kw})
+
+
+def test_bench_render_json_lines(capsys):
+    rows = bench_render.run(_args())
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert lines == json.loads(json.dumps(rows))
+    assert {r["renderer"] for r in rows} == {"volserve", "floor", "volserve-interactive"}
+    for r in rows:
+        assert KEYS <= set(r)
+    ours = {r["compositing"]: r for r in rows if r["renderer"] == "volserve"}
+    assert ours["extinction"]["rmse"] < ours["alpha"]["rmse"] < 0.1
+    assert "| dataset |" in render_table(rows)
+
+
+@pytest.mark.skipif(not vtk_available(), reason="vtk wheel not installed (pip install '.[bench]')")
+def test_vtk_peer_renders_the_same_scene(capsys):
+    """VTK's image agrees with our ground truth about as well as ours does: same camera, TF, box."""
+    rows = bench_render.run(_args(no_vtk=False, compositing="extinction", sizes="48", steps="0.5"))
+    vtk = next(r for r in rows if r["renderer"] == "vtk")
+    ours = next(r for r in rows if r["renderer"] == "volserve")
+    assert vtk["rmse"] < 0.02 and ours["rmse"] < 0.02, (vtk, ours)
+    assert vtk["ratio_vtk_over_volserve"] > 0
