@@ -137,20 +137,33 @@ def open_viewer(page, url: str) -> None:
     page.wait_for_function("window.volserve !== undefined", timeout=30_000)
 
 
+#: The error messages the page shows, as one string (the text includes a repeat count).
+_SHOWN_ERRORS_JS = "[...document.querySelectorAll('#messages .msg.error')].map((m) => m.textContent).join('\\n')"
+
+
 def wait_for_still(page, after_seq: int | None = None, timeout_ms: int = FRAME_TIMEOUT_MS) -> dict:
     """Wait until the page shows a full-quality frame newer than ``after_seq`` with nothing pending.
 
-    Returns the frame header. Fails with the messages shown on the page, if any.
+    Returns the frame header. Fails with the messages shown on the page, if any, and at once
+    when an error message appears (or repeats) while waiting: a refused scene or a failed
+    frame would otherwise only show as a timeout.
     """
-    cond = """(after) => {
+    cond = """([after, errors0]) => {
+        const shown = %s;
+        if (shown && shown !== errors0) return {error: shown};
         const a = window.volserve;
         return Boolean(a && a.inSync && (after === null || a.stats.last.seq > after));
-    }"""
+    }""" % _SHOWN_ERRORS_JS
+    errors0 = page.evaluate(_SHOWN_ERRORS_JS)
     try:
-        page.wait_for_function(cond, arg=after_seq, timeout=timeout_ms, polling=50)
-        # Settle: a frame that was already on the wire must not arrive right after we look.
-        page.wait_for_timeout(250)
-        page.wait_for_function(cond, arg=after_seq, timeout=timeout_ms, polling=50)
+        for settle in (True, False):
+            got = page.wait_for_function(cond, arg=[after_seq, errors0], timeout=timeout_ms, polling=50).json_value()
+            if isinstance(got, dict) and "error" in got:
+                raise AssertionError(f"error shown while waiting for a still after seq {after_seq}: {got['error']!r}")
+            if settle:  # a frame that was already on the wire must not arrive right after we look
+                page.wait_for_timeout(250)
+    except AssertionError:
+        raise
     except Exception as e:
         shown = page.locator("#messages").inner_text()
         last = page.evaluate("window.volserve && window.volserve.stats.last")

@@ -219,14 +219,26 @@ def test_reconnects_after_server_restart(server, page):
     open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
     wait_for_still(page)
     page.select_option("#compositing", "mip")
+    page.locator("#clipping").scroll_into_view_if_needed()
+    page.focus("#crop-z-min")
+    page.keyboard.press("PageUp")  # crop z to [0.1, 1]
+    page.locator("#clip-enabled").check()
+    page.click("[data-clip-axis=y]")
     wait_for_still(page, after_seq=page.evaluate("volserve.stats.last.seq"))
     camera = page.evaluate("volserve.camera.toJSON()")
+    crop = page.evaluate("volserve.render.crop")
+    assert crop["min"][2] == pytest.approx(0.1)
     drawn = page.evaluate("volserve.stats.framesDrawn")
 
     server.restart()
     page.wait_for_function("document.getElementById('connection').dataset.state === 'open' && volserve.sceneId !== null"
                            f" && volserve.stats.framesDrawn > {drawn}", timeout=90_000)
     assert page.evaluate("volserve.render.compositing") == "mip"
+    # Crop and clip plane come back on the new scene.
+    scene = page.evaluate("async () => (await volserve.rpc.call('scene.get', {id: volserve.sceneId})).scene")
+    assert scene["render"]["crop"] == crop and scene["render"]["clip_planes"] == [[0, 1, 0, 0]]
+    assert page.locator("#clip-enabled").is_checked()
+    assert float(page.locator("#crop-z-min").input_value()) == pytest.approx(0.1)
     restored = page.evaluate("volserve.camera.toJSON()")
     assert restored["position"] == pytest.approx(camera["position"], abs=1e-4)
     # The loss was shown while it lasted and cleared once the scene was back.
@@ -347,6 +359,22 @@ def test_client_modules(server, page):
             r.sent = sent;
             r.maxInFlight = maxInFlight;
             r.idle = s.idle;
+            // Partial render patches merge per field (as scene.update does) instead of replacing each other.
+            const merged = [], rafs = [];
+            const s2 = new st.UpdateScheduler((p) => { merged.push(p); return new Promise(() => {}); }, {raf: (f) => rafs.push(f)});
+            s2.push({render: {step: 1, interactive: {scale: 0.3}}});
+            s2.push({render: {crop: null, interactive: {step: 3}}, interacting: true});
+            rafs.shift()();
+            r.merged = merged;
+            // Clip plane model: plane -> controls -> plane is the identity; axis planes keep axis and flip.
+            const clip = await import('./js/clipping.js');
+            const planes = [[0, -1, 0, -5], [1, 0, 0, 12.5], [0.6, 0, -0.8, 3], [0, 0, -2, 4]];
+            r.clipBack = planes.map((p) => clip.clipPlanes(clip.clipFromPlanes([p], null)));
+            r.clipY = clip.clipFromPlanes([[0, -1, 0, -5]], null);
+            r.clipOff = clip.clipPlanes({...r.clipY, enabled: false});
+            r.crops = [clip.normalizeCrop({min: [0, 0, 0], max: [1, 1, 1]}), clip.normalizeCrop({min: [0.5, 0, 0], max: [0.5, 1, 1]}),
+                       clip.normalizeCrop({min: [0.1, 0, 0], max: [0.9, 1, 1]})];
+            r.halfDiagonal = clip.halfDiagonal({dims: [10, 20, 20], spacing: [2, 0.5, 1]});
             return r;
         }""")
     assert out["orbitDistance"][1] == pytest.approx(out["orbitDistance"][0], rel=1e-9)
@@ -359,6 +387,12 @@ def test_client_modules(server, page):
     assert out["sentWhileBusy"] == 1 and out["maxInFlight"] == 1 and out["idle"]
     assert out["sent"] == [{"camera": {"i": 9}, "interacting": True, "tf": {"x": 1}},
                            {"camera": {"i": 19}, "interacting": False}]
+    assert out["merged"] == [{"render": {"step": 1, "crop": None, "interactive": {"scale": 0.3, "step": 3}}, "interacting": True}]
+    assert out["clipBack"] == [[[0, -1, 0, -5]], [[1, 0, 0, 12.5]], [[0.6, 0, -0.8, 3]], [[0, 0, -1, 2]]]
+    assert out["clipY"] == {"enabled": True, "axis": "y", "normal": [0, 1, 0], "flip": True, "offset": -5}  # y <= -5
+    assert out["clipOff"] == []
+    assert out["crops"] == [None, None, {"min": [0.1, 0, 0], "max": [0.9, 1, 1]}]
+    assert out["halfDiagonal"] == pytest.approx(15.0)
 
     # Touch: a two-finger pinch outwards zooms in (the camera comes closer), one finger orbits.
     box = page.locator("#view").bounding_box()
@@ -422,4 +456,180 @@ def test_dataset_picker_and_bad_links(server, page):
     assert sig["std"] > 5.0, "synthetic volume shows nothing"
     err.locator("button").click()
     page.console_errors[:] = [e for e in page.console_errors if "no-such-volume" not in e]  # the one we caused
+    _no_errors(page)
+
+
+
+_RECORD_UPDATES_JS = """() => {
+    const s = volserve.scheduler, send = s.send;
+    volserve.sentPatches = [];
+    s.send = (p) => { volserve.sentPatches.push(JSON.parse(JSON.stringify(p))); return send(p); };
+}"""
+
+_SCENE_GET_JS = "async () => (await volserve.rpc.call('scene.get', {id: volserve.sceneId})).scene"
+
+
+def _drag_slider(page, selector: str, start: float, end: float, steps: int = 8) -> None:
+    """Drag a range input's thumb with the mouse from fraction ``start`` to ``end`` of its track."""
+    el = page.locator(selector)
+    el.scroll_into_view_if_needed()
+    box = el.bounding_box()
+    thumb = 8  # half of Chromium's 16 px thumb: the thumb's centre runs over width - 16
+    track = box["width"] - 2 * thumb
+    y = box["y"] + box["height"] / 2
+    page.mouse.move(box["x"] + thumb + start * track, y)
+    page.mouse.down()
+    for i in range(1, steps + 1):
+        page.mouse.move(box["x"] + thumb + (start + (end - start) * i / steps) * track, y)
+        page.wait_for_timeout(30)
+    page.mouse.up()
+
+
+def _open_link_in_new_page(browser, url: str):
+    other = browser.new_context(viewport={"width": 1200, "height": 760}).new_page()
+    open_viewer(other, url)
+    wait_for_still(other)
+    return other
+
+
+def _hash_written(page) -> None:
+    page.wait_for_function("volserve.scheduler.idle")
+    page.wait_for_timeout(500)  # the hash is written 300 ms after the last edit
+
+
+def test_crop_box(server, page, browser):
+    """The crop sliders reach the server (interacting while dragged), change the frame, keep min < max,
+    and a shared link restores the crop."""
+    open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
+    first = wait_for_still(page)
+    sig0 = canvas_signature(page)
+    assert page.locator("#crop-reset").is_disabled()
+
+    # Drag x max down with the mouse: interactive updates while dragging, a still on release.
+    page.evaluate(_RECORD_UPDATES_JS)
+    _drag_slider(page, "#crop-x-max", 1.0, 0.55)
+    wait_for_still(page, after_seq=first["seq"])
+    crop = page.evaluate("volserve.render.crop")
+    assert crop["min"] == [0, 0, 0] and crop["max"][1:] == [1, 1], crop
+    assert 0.45 < crop["max"][0] < 0.65, crop
+    assert float(page.locator("#crop-x-max").input_value()) == pytest.approx(crop["max"][0])
+    assert page.locator("#crop-x-max + output").inner_text() == f"{crop['max'][0]:.2f}"
+    sig1 = canvas_signature(page)
+    assert signature_difference(sig0, sig1) > 0.1, "cropping x did not change the frame"
+    assert page.evaluate(_SCENE_GET_JS)["render"]["crop"] == crop  # what the server holds
+    sent = [p for p in page.evaluate("volserve.sentPatches") if "render" in p]
+    assert sent and all(set(p["render"]) == {"crop"} for p in sent), sent  # scene.update {id, render: {crop}}
+    assert any(p.get("interacting") is True for p in sent), "dragging did not mark the updates as interacting"
+    assert sent[-1]["interacting"] is False and sent[-1]["render"]["crop"] == crop
+
+    # min < max per axis: x min pushed to the end stops just below x max; Home takes it back.
+    page.focus("#crop-x-min")
+    page.keyboard.press("End")
+    pushed = page.evaluate("volserve.render.crop")
+    assert pushed["min"][0] == pytest.approx(crop["max"][0] - 0.01) and pushed["max"][0] == crop["max"][0]
+    assert float(page.locator("#crop-x-min").input_value()) == pytest.approx(pushed["min"][0])
+    page.keyboard.press("Home")
+    assert page.evaluate("volserve.render.crop") == crop
+    wait_for_still(page)  # the two edits may coalesce into no change at all
+    _no_errors(page)
+
+    # A shared link restores the crop, its sliders and the frame.
+    _hash_written(page)
+    other = _open_link_in_new_page(browser, page.url)
+    try:
+        assert other.evaluate("volserve.render.crop") == crop
+        assert other.evaluate(_SCENE_GET_JS)["render"]["crop"] == crop
+        assert float(other.locator("#crop-x-max").input_value()) == pytest.approx(crop["max"][0])
+        assert not other.locator("#crop-reset").is_disabled()
+        assert signature_difference(sig1, canvas_signature(other)) < 0.05, "the link shows a different frame"
+        assert other.locator("#messages .msg.error").count() == 0
+    finally:
+        other.context.close()
+
+    # Reset: the whole box again.
+    last = page.evaluate("volserve.stats.last.seq")
+    page.click("#crop-reset")
+    wait_for_still(page, after_seq=last)
+    assert page.evaluate(_SCENE_GET_JS)["render"]["crop"] is None
+    assert float(page.locator("#crop-x-max").input_value()) == 1.0
+    assert signature_difference(sig0, canvas_signature(page)) < 0.05, "reset did not bring the whole volume back"
+    _no_errors(page)
+
+
+def test_clip_plane(server, page, browser):
+    """The clip plane: enable (x axis through the centre), orient along the view, flip, move; a link restores it."""
+    open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
+    first = wait_for_still(page)
+    sig0 = canvas_signature(page)
+    offset = page.locator("#clip-offset")
+    assert offset.is_disabled() and page.locator("#clip-flip").is_disabled()
+    # The offset slider spans ± half the diagonal of dims × spacing (64³ voxels of spacing 1).
+    half = 0.5 * (3 * 64.0 ** 2) ** 0.5
+    assert float(offset.get_attribute("max")) == pytest.approx(half, rel=1e-6)
+    assert float(offset.get_attribute("min")) == pytest.approx(-half, rel=1e-6)
+
+    page.locator("#clipping").scroll_into_view_if_needed()
+    page.locator("#clip-enabled").check()
+    enabled = wait_for_still(page, after_seq=first["seq"])
+    assert page.evaluate("volserve.render.clip_planes") == [[1, 0, 0, 0]]
+    assert page.evaluate(_SCENE_GET_JS)["render"]["clip_planes"] == [[1, 0, 0, 0]]
+    sig1 = canvas_signature(page)
+    assert signature_difference(sig0, sig1) > 0.1, "enabling the clip plane did not change the frame"
+    assert not offset.is_disabled()
+
+    # View direction (the camera's forward vector when pressed), flipped, moved: n = -forward, d = offset.
+    forward = page.evaluate("volserve.camera.basis().forward")
+    page.click("[data-clip-axis=view]")
+    page.click("#clip-flip")
+    offset.fill("8")
+    page.wait_for_function("volserve.scheduler.idle")
+    plane = page.evaluate("volserve.render.clip_planes")
+    assert len(plane) == 1 and plane[0][:3] == pytest.approx([-c for c in forward], abs=1e-5), (plane, forward)
+    assert plane[0][3] == pytest.approx(8.0, abs=0.2)  # the slider snaps to its step
+    assert page.locator("[data-clip-axis=view]").get_attribute("aria-pressed") == "true"
+    assert page.locator("[data-clip-axis=x]").get_attribute("aria-pressed") == "false"
+    assert page.locator("#clip-flip").get_attribute("aria-pressed") == "true"
+    # Unflipped through the centre: the near half is cut away and the section faces the camera.
+    page.click("#clip-flip")
+    offset.fill("0")
+    page.wait_for_function("volserve.scheduler.idle")
+    plane = page.evaluate("volserve.render.clip_planes")
+    assert plane[0][:3] == pytest.approx(forward, abs=1e-5) and plane[0][3] == 0, plane
+    # A crop as well, for the picture: both cuts apply together.
+    page.focus("#crop-y-max")
+    for _ in range(3):
+        page.keyboard.press("PageDown")
+    moved = wait_for_still(page, after_seq=enabled["seq"])
+    scene = page.evaluate(_SCENE_GET_JS)
+    assert scene["render"]["clip_planes"] == plane and scene["render"]["crop"]["max"][1] < 1
+    sig2 = canvas_signature(page)
+    assert signature_difference(sig1, sig2) > 0.05, "turning and moving the clip plane did not change the frame"
+    _no_errors(page)
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.locator("#clipping").scroll_into_view_if_needed()
+    page.wait_for_timeout(300)
+    page.screenshot(path=str(ARTIFACTS / "clipping.png"))
+
+    # A shared link restores the plane, its controls (view axis, flipped, offset) and the frame.
+    _hash_written(page)
+    clip = page.evaluate("volserve.clipPanel.clip")
+    other = _open_link_in_new_page(browser, page.url)
+    try:
+        assert other.evaluate("volserve.render.clip_planes") == plane
+        assert other.evaluate(_SCENE_GET_JS)["render"]["clip_planes"] == plane
+        assert other.evaluate("volserve.clipPanel.clip") == clip
+        assert other.locator("#clip-enabled").is_checked()
+        assert other.locator("[data-clip-axis=view]").get_attribute("aria-pressed") == "true"
+        assert float(other.locator("#clip-offset").input_value()) == pytest.approx(plane[0][3], abs=1e-6)
+        assert signature_difference(sig2, canvas_signature(other)) < 0.05, "the link shows a different frame"
+        assert other.locator("#messages .msg.error").count() == 0
+    finally:
+        other.context.close()
+
+    # Off again: an empty list of planes.
+    page.locator("#clip-enabled").uncheck()
+    wait_for_still(page, after_seq=moved["seq"])
+    assert page.evaluate(_SCENE_GET_JS)["render"]["clip_planes"] == []
+    assert offset.is_disabled()
     _no_errors(page)

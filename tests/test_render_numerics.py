@@ -224,9 +224,12 @@ def test_empty_space_skipping_is_exact(renderer, case):
     np.testing.assert_allclose(a, b, atol=1e-5)
 
 
-def test_clip_planes_and_crop_match_reference(renderer):
+@pytest.mark.parametrize("planes", [[[1, 0, 0, 2.0]], [[1, 0, 0, 2.0], [0, -1, 1, 3.0]],
+                                    [[1, 0, 0, 9.0]] * 6])
+def test_clip_planes_and_crop_match_reference(renderer, planes):
+    """One plane is its own case: GL treats a 1-element uniform array as a plain vec4."""
     vol = ball()
-    sc = scene(vol, ramp_tf(0.0, 1.0), clip_planes=[[1, 0, 0, 2.0], [0, -1, 1, 3.0]],
+    sc = scene(vol, ramp_tf(0.0, 1.0), clip_planes=planes,
                crop={"min": [0.1, 0.0, 0.2], "max": [1.0, 0.8, 1.0]})
     img = renderer.render(sc, vol, W, H)
     ref = render_reference(sc, vol, W, H)

@@ -8,6 +8,7 @@ import { TFEditor } from './tfeditor.js';
 import { UpdateScheduler, encodeHashState, decodeHashState } from './state.js';
 import { Messages } from './messages.js';
 import { FrameStats, fmtBytes } from './stats.js';
+import { ClipPanel, defaultClip } from './clipping.js';
 
 const CLIENT_NAME = 'volserve-web/1';
 const DEFAULT_MAX_SIDE = 2048; // screenshot cap when the server names none
@@ -72,6 +73,10 @@ class App {
       basisBox: $('tf-basis'), basisSliders: $('tf-basis-sliders'), pointBox: $('tf-points'),
       opacityScale: $('tf-opacity-scale'), readout: $('tf-readout'),
     }, (tf, opts) => this._tfEdited(tf, opts));
+    this.clipPanel = new ClipPanel($('clipping'), {
+      onChange: (part, opts) => this._clipEdited(part, opts),
+      viewDirection: () => this.camera.basis().forward,
+    });
     this.scheduler = new UpdateScheduler((patch) => this._sendUpdate(patch));
     this._bindControls();
     window.addEventListener('error', (e) => this.messages.show(`Page error: ${e.message}`));
@@ -293,6 +298,7 @@ class App {
       this.info = info;
       this._showInfo(info);
       this.tfEditor.setHistogram(info.histogram, info.value_range);
+      this.clipPanel.setVolume(info);
       this._selectDatasetOption(ds);
 
       const restore = this.restore;
@@ -303,23 +309,28 @@ class App {
       params.camera = this.camera.toJSON();
       let tf = keepView ? (restore && restore.tf) || this.tf : null;
       let render = keepView ? (restore && restore.render) || this.render : null;
+      // The clip plane's axis, flip and offset: from the link, kept over a reconnect, reset for a new dataset.
+      if (keepView && restore && restore.clip) this.clipPanel.setClip(restore.clip);
+      else if (!keepView) this.clipPanel.setClip(defaultClip());
       if (restore && restore.preset) this.presetName = restore.preset;
       if (!tf) {
-        // Always send a TF: the server echoes the scene as given, so the editor must know what it shows.
-        // Keep the chosen preset across datasets only where it suits the new one.
+        // Keep the chosen preset across datasets only where it suits the new one; a preset made
+        // for this kind of data (e.g. Hounsfield units) comes next.
         const kept = this._presetByName(this.presetName);
-        const preset = (kept && (keepView || presetFits(kept, info)) ? kept : null) || this._defaultPreset(info);
+        const preset = (kept && (keepView || presetFits(kept, info)) ? kept : null) || this._fittingPreset(info);
         if (preset) {
           this.presetName = preset.name;
           tf = { preset: preset.name };
           // A restored or kept render state wins over the preset's suggestion.
           if (!render) render = { ...(preset.render || {}) };
         } else {
+          // Otherwise the server picks a first TF from the histogram (server tf/auto.py) and
+          // returns it, normalised, in the created scene, which the editor then adopts.
           this.presetName = '';
-          tf = this._defaultTF(info);
+          if (!render) render = { shading: true };
         }
       }
-      params.tf = tf;
+      if (tf) params.tf = tf;
       if (render && Object.keys(render).length) params.render = render;
       let created;
       try {
@@ -381,25 +392,9 @@ class App {
 
   _presetByName(name) { return this.presets.find((p) => p.name === name) || null; }
 
-  /**
-   * A preset that suits this volume: one with a fixed domain (e.g. Hounsfield units) only
-   * when the data spans most of that domain, else the first domain-free one for direct
-   * volume rendering (not a projection), else any domain-free one.
-   */
-  _defaultPreset(info) {
-    const fixed = this.presets.find((p) => p.tf && p.tf.domain && presetFits(p, info));
-    const free = this.presets.filter((p) => p.tf && !p.tf.domain);
-    const projection = (p) => ['mip', 'minip', 'average'].includes(p.render && p.render.compositing);
-    return fixed || free.find((p) => !projection(p)) || free[0] || null;
-  }
-
-  /** A grey ramp over the value range, when the server offers no presets. */
-  _defaultTF(info) {
-    const [lo, hi] = info.value_range || [0, 255];
-    return {
-      domain: [lo, hi === lo ? lo + 1 : hi],
-      points: [{ x: lo, rgba: [0, 0, 0, 0] }, { x: lo + 0.2 * (hi - lo), rgba: [1, 1, 1, 0] }, { x: hi, rgba: [1, 1, 1, 0.2] }],
-    };
+  /** A preset with a fixed domain (e.g. Hounsfield units) that this volume's values span, if any. */
+  _fittingPreset(info) {
+    return this.presets.find((p) => p.tf && p.tf.domain && presetFits(p, info)) || null;
   }
 
   /** Take the scene as the server holds it: the render options and the resolved TF. */
@@ -530,6 +525,15 @@ class App {
     if (this.sceneId === null) return;
     // While a point or slider is dragged, interactive frames keep up; the release asks for a still.
     this.scheduler.push({ tf, interacting });
+    if (!interacting) this._writeHashSoon();
+  }
+
+  /** A crop or clip plane edit: `part` is {crop} or {clip_planes}, sent as a partial render update. */
+  _clipEdited(part, { interacting = false } = {}) {
+    if (!this.render) return;
+    Object.assign(this.render, part);
+    if (this.sceneId === null) return;
+    this.scheduler.push({ render: JSON.parse(JSON.stringify(part)), interacting });
     if (!interacting) this._writeHashSoon();
   }
 
@@ -672,6 +676,7 @@ class App {
     $('jitter').checked = Boolean(r.jitter);
     $('skip-empty').checked = Boolean(r.skip_empty);
     $('tf-opacity-scale-out').value = Number($('tf-opacity-scale').value).toFixed(2);
+    this.clipPanel.setRender(r);
   }
 
   _syncCameraControls() {
@@ -737,6 +742,7 @@ class App {
       tf: this.presetName ? undefined : this.tf,
       preset: this.presetName || undefined,
       render: this.render || undefined,
+      clip: this.clipPanel.clip, // the plane's axis, flip and offset, also while it is off
     };
   }
 

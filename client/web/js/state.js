@@ -20,10 +20,20 @@ export function decodeHashState(text) {
   return obj;
 }
 
+const isObject = (v) => v !== null && typeof v === 'object' && !Array.isArray(v);
+
+/** `b` over `a` as scene.update merges render options: field by field, `interactive` and `material` one level deeper. */
+export function mergeRender(a, b) {
+  const out = { ...a, ...b };
+  for (const k of ['interactive', 'material']) if (isObject(a[k]) && isObject(b[k])) out[k] = { ...a[k], ...b[k] };
+  return out;
+}
+
 /**
  * Coalesces scene edits: patches pushed between animation frames merge (latest
- * wins per key), and a new scene.update goes out only when the previous one was
- * answered. `send(patch)` returns a promise; `onSent(patch, promise)` observes.
+ * wins per key; `render` per field, see mergeRender), and a new scene.update goes
+ * out only when the previous one was answered. `send(patch)` returns a promise;
+ * `onSent(patch, promise)` observes.
  */
 export class UpdateScheduler {
   constructor(send, { raf = (f) => requestAnimationFrame(f) } = {}) {
@@ -36,7 +46,12 @@ export class UpdateScheduler {
   }
 
   push(patch) {
-    this.pending = { ...(this.pending || {}), ...patch };
+    const prev = this.pending || {};
+    const next = { ...prev, ...patch };
+    // The server merges `render` field by field, so partial render patches merge here too
+    // (a crop edit must not drop a step change still waiting to go out).
+    if (isObject(prev.render) && isObject(patch.render)) next.render = mergeRender(prev.render, patch.render);
+    this.pending = next;
     this._schedule();
   }
 

@@ -32,7 +32,11 @@ def set_uniforms(prog: moderngl.Program, values: dict) -> None:
     """Set only the uniforms the compiled variant kept (the compiler drops unused ones)."""
     for name, value in values.items():
         if name in prog:
-            prog[name].value = value
+            u = prog[name]
+            # moderngl takes a 1-element uniform array (vec4 u_planes[1]) as a plain vec4.
+            if u.array_length == 1 and isinstance(value, list) and len(value) == 1:
+                value = value[0]
+            u.value = value
 
 
 def frame_uniforms(scene: Scene, volume: Volume, plan: Plan, lut_domain: tuple[float, float],
@@ -92,8 +96,6 @@ class RaycastPass:
             if name in prog:
                 prog[name].value = unit
         set_uniforms(prog, uniforms)
-        if "u_planes" in uniforms and "u_planes" in prog:
-            prog["u_planes"].value = uniforms["u_planes"]
         vao = self.vao_cache.get(prog.glo)
         if vao is None:
             vao = self.vao_cache[prog.glo] = self.ctx.vertex_array(prog, [])
