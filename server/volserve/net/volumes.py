@@ -13,17 +13,24 @@ from typing import Callable
 
 import numpy as np
 
-from ..tf.auto import auto_tf
+from ..compute.fields import histogram as cl_histogram
+from ..tf.auto import BINS, auto_tf_from_histogram
 from ..volume import Volume
 from .errors import FileNotFound, InvalidParams, PathOutsideDataDir
 
 
-def histogram(volume: Volume, bins: int = 256) -> dict:
+def histogram_counts(volume: Volume, bins: int = BINS) -> np.ndarray:
+    """Counts over the value range, on the OpenCL device (compute/fields.py)."""
+    lo, hi = volume.value_range
+    return cl_histogram(volume.data, bins=bins, value_range=(lo, hi if hi > lo else lo + 1.0))
+
+
+def histogram(volume: Volume, bins: int = BINS, counts: np.ndarray | None = None) -> dict:
     """``volume.info`` histogram: counts over the value range and log10(1+count) for display."""
     lo, hi = volume.value_range
-    counts, _ = np.histogram(volume.data, bins=bins, range=(lo, hi if hi > lo else lo + 1.0))
-    return {"bins": counts.astype(np.int64).tolist(), "range": [lo, hi],
-            "log": np.round(np.log10(1.0 + counts), 5).tolist()}
+    counts = histogram_counts(volume, bins) if counts is None else counts
+    return {"bins": np.asarray(counts, dtype=np.int64).tolist(), "range": [lo, hi],
+            "log": np.round(np.log10(1.0 + np.asarray(counts, dtype=np.float64)), 5).tolist()}
 
 
 @dataclass
@@ -44,9 +51,10 @@ class LoadedVolume:
 def _describe(load: Callable[[], Volume]) -> LoadedVolume:
     """Load, describe, histogram — in a worker thread; the voxels are dropped afterwards."""
     vol = load()
-    info = {**vol.describe(), "histogram": histogram(vol)}
+    counts = histogram_counts(vol)  # once: for volume.info and for the first TF
+    info = {**vol.describe(), "histogram": histogram(vol, counts=counts)}
     return LoadedVolume(info, tuple(float(e) for e in vol.extent), vol.nbytes,  # type: ignore[arg-type]
-                        default_tf=auto_tf(vol))
+                        default_tf=auto_tf_from_histogram(counts, vol.value_range))
 
 
 @dataclass
