@@ -181,3 +181,27 @@ def test_worker_killed_is_restarted(server):
     np.testing.assert_allclose(before, after, atol=1e-6)
     h = _health(port)
     assert h["worker"]["pid"] != pid and h["worker"]["restarts"] >= 1
+
+
+def test_uploaded_volume_renders_like_a_direct_render(server):
+    """volume.upload → the worker reads the assembled raw file: same voxels, same image."""
+    from volserve_client import AsyncClient
+    from volserve.render.renderer import Renderer
+    from volserve.render.scene import Scene
+    from volserve.volume import Volume
+    url, _ = server
+    z, y, x = np.mgrid[0:24, 0:20, 0:28]
+    data = (((x - 14) ** 2 + (y - 10) ** 2 + (z - 12) ** 2) < 64).astype(np.uint16) * 3000 + 100
+
+    async def go():
+        async with await AsyncClient.connect(url, token=TOKEN) as c:
+            vol = await c.upload_volume(data, spacing=(1.0, 1.5, 0.5), name="ball16")
+            assert list(vol.info.dims) == [28, 20, 24] and vol.info.dtype == "u2"
+            scene = await c.create_scene(vol, render={"jitter": False})
+            frame = await c.render(scene, 40, 30, format="raw")
+            got = await c.get_scene(scene)
+            return frame.array(), got.scene
+    img, scene_json = run(go())
+    direct = Renderer().render(Scene.from_json(scene_json), Volume(data, spacing=(1.0, 1.5, 0.5)), 40, 30)
+    assert img[..., 3].max() > 0.2
+    np.testing.assert_allclose(img, direct, atol=1e-5)
