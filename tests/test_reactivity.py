@@ -38,12 +38,14 @@ def test_edits_rebuild_only_what_they_invalidate():
     assert step({"tf": tf}) == {"tf_table": 1, "tf_lut": 1, "empty_space_map": 1}
     # A new step is a uniform: no recompile.
     assert step({"render": {"step": 1.0}}) == {}
-    # Shading is a compile-time feature: one new program, no new data.
-    assert step({"render": {"shading": True}}) == {"program": 1}
-    # Precomputed gradients add exactly the gradient field (and its program variant).
-    assert step({"render": {"gradients": "precomputed"}}) == {"program": 1, "gradient_field": 1}
-    # Going back reuses the cached program.
-    assert step({"render": {"shading": False, "gradients": "on_the_fly"}}) == {}
+    # Shading is a compile-time feature: one new program; on a small volume "auto" also
+    # precomputes the gradient field, once.
+    assert step({"render": {"shading": True}}) == {"program": 1, "gradient_field": 1}
+    # On-the-fly gradients are another variant and need no data.
+    assert step({"render": {"gradients": "on_the_fly"}}) == {"program": 1}
+    # Going back reuses the cached programs and the gradient field.
+    assert step({"render": {"gradients": "precomputed"}}) == {}
+    assert step({"render": {"shading": False, "gradients": "auto"}}) == {}
     # A drag alternates interactive and still frames: two targets, then only hits.
     before = dict(r.cache.builds)
     for interactive in (True, False, True, False):
@@ -61,9 +63,14 @@ def test_plan_requires_only_what_the_scene_uses():
     assert p.resources == {"volume_texture", "tf_lut"}
     assert ("COMPOSITING_MIP", True) in p.passes[0].defines
     sc.update({"render": {"compositing": "extinction", "shading": True}})
-    p = make_plan(sc, 64, 64)
-    assert p.resources == {"volume_texture", "tf_lut", "minmax_bricks", "empty_space_map"}
-    assert dict(p.passes[0].defines).get("SHADING") is True
+    from volserve.render.plan import GRADIENT_AUTO_MAX_VOXELS
+    big = make_plan(sc, 64, 64, voxels=GRADIENT_AUTO_MAX_VOXELS + 1)
+    assert big.resources == {"volume_texture", "tf_lut", "minmax_bricks", "empty_space_map"}
+    assert dict(big.passes[0].defines).get("SHADING") is True
+    assert "GRADIENT_PRECOMPUTED" not in dict(big.passes[0].defines)
+    p = make_plan(sc, 64, 64, voxels=16 ** 3)
+    assert p.resources == big.resources | {"gradient_field"}
+    assert dict(p.passes[0].defines).get("GRADIENT_PRECOMPUTED") is True
     sc.update({"render": {"interactive": {"scale": 0.25, "step": 3.0}}})
     pi = make_plan(sc, 64, 64, interactive=True)
     assert (pi.width, pi.height, pi.step) == (16, 16, 3.0)

@@ -58,10 +58,13 @@ def test_gl_matches_reference_same_samples(renderer, compositing, projection):
     assert m["max_abs"] < 2e-3 and m["rmse"] < 1e-4, m
 
 
-@pytest.mark.parametrize("dtype,scale", [("u1", 255), ("u2", 4000), ("i2", 3000), ("f4", 1.0)])
-def test_dtypes_and_anisotropic_spacing(renderer, dtype, scale):
-    vol = ball(n=32, dtype=dtype, spacing=(1.0, 1.6, 2.5), scale=scale)
-    sc = scene(vol, ramp_tf(0.0, float(scale)), shading=True, step=0.5)
+@pytest.mark.parametrize("gradients", ["on_the_fly", "precomputed"])
+@pytest.mark.parametrize("dtype,scale", [("u1", 255), ("u2", 65535), ("i2", 3000), ("f4", 1.0)])
+def test_dtypes_and_anisotropic_spacing(renderer, dtype, scale, gradients):
+    # Fine spacing on full-range 16-bit data: gradients up to ~1e7 per unit length.
+    sp = (0.01, 0.016, 0.025) if dtype == "u2" else (1.0, 1.6, 2.5)
+    vol = ball(n=32, dtype=dtype, spacing=sp, scale=scale)
+    sc = scene(vol, ramp_tf(0.0, float(scale)), shading=True, step=0.5, gradients=gradients)
     img = renderer.render(sc, vol, W, H)
     ref = render_reference(sc, vol, W, H)
     m = error_metrics(img, ref)
@@ -240,8 +243,9 @@ def test_clip_planes_and_crop_match_reference(renderer, planes):
 
 def test_precomputed_gradients_close_to_on_the_fly(renderer):
     vol = ball(n=32)
-    a = renderer.render(scene(vol, ramp_tf(0.0, 1.0), shading=True), vol, W, H)
+    a = renderer.render(scene(vol, ramp_tf(0.0, 1.0), shading=True, gradients="on_the_fly"), vol, W, H)
     b = renderer.render(scene(vol, ramp_tf(0.0, 1.0), shading=True, gradients="precomputed"), vol, W, H)
+    assert np.abs(a - b).max() > 0, "the two variants must both run"
     assert error_metrics(a, b)["rmse"] < 2e-2
 
 

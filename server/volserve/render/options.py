@@ -9,7 +9,7 @@ from typing import Literal
 Compositing = Literal["extinction", "alpha", "mip", "minip", "average"]
 COMPOSITING: tuple[str, ...] = ("extinction", "alpha", "mip", "minip", "average")
 RENDERERS: tuple[str, ...] = ("raycast",)
-GRADIENTS: tuple[str, ...] = ("on_the_fly", "precomputed")
+GRADIENTS: tuple[str, ...] = ("auto", "on_the_fly", "precomputed")
 MAX_CLIP_PLANES = 6  # the shader unrolls a fixed-size array; peers (VTK, ParaView) also stop at 6
 
 
@@ -49,7 +49,7 @@ class RenderOptions:
     seed: int = 0
     ert: float = 0.002           # stop a ray once its transmittance falls below this
     skip_empty: bool = True
-    gradients: str = "on_the_fly"
+    gradients: str = "auto"       # plan.py resolves auto from the volume size
     clip_planes: tuple[tuple[float, float, float, float], ...] = ()
     crop: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     interactive: Interactive = field(default_factory=Interactive)

@@ -62,8 +62,12 @@ class Renderer:
         from ..compute.fields import gradient_field
 
         def build():
-            g = np.ascontiguousarray(gradient_field(volume.data, volume.spacing), dtype=np.float32)
-            tex = self.ctx.texture3d(volume.dims, 3, g.tobytes(), dtype="f4")
+            # Shading needs only the direction: scale into [-1, 1] so half floats (11-bit
+            # mantissa, max 65504) hold 16-bit data on fine spacings too, at half the memory.
+            g = gradient_field(volume.data, volume.spacing)
+            peak = float(np.abs(g).max())
+            g = np.ascontiguousarray(g / peak if peak > 0 else g, dtype=np.float16)
+            tex = self.ctx.texture3d(volume.dims, 3, g.tobytes(), dtype="f2")
             tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             tex.repeat_x = tex.repeat_y = tex.repeat_z = False
             return tex
@@ -87,7 +91,8 @@ class Renderer:
 
         Interactive frames come back at ``render.interactive.scale`` of the requested size.
         """
-        plan = P.make_plan(scene, width, height, interactive=interactive, floor=floor)
+        plan = P.make_plan(scene, width, height, interactive=interactive, floor=floor,
+                           voxels=int(volume.data.size))
         pplan = plan.passes[0]
         textures = {P.VOLUME_TEXTURE: self._volume_texture(volume)}
         lut_domain, lut_size = (0.0, 1.0), 2
