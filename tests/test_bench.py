@@ -40,3 +40,14 @@ def test_vtk_peer_renders_the_same_scene(capsys):
     ours = next(r for r in rows if r["renderer"] == "volserve")
     assert vtk["rmse"] < 0.02 and ours["rmse"] < 0.02, (vtk, ours)
     assert vtk["ratio_vtk_over_volserve"] > 0
+
+
+def test_bench_shading_rows(capsys):
+    from volserve.bench.shading import main
+    assert main(_args(sizes="24", steps="1", compositing="extinction")) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    by = {r["renderer"]: r for r in rows}
+    assert set(by) == {"volserve-unshaded", "volserve-on_the_fly", "volserve-precomputed"}
+    # Against the shaded reference both gradient sources beat leaving shading off.
+    assert by["volserve-on_the_fly"]["rmse"] < by["volserve-unshaded"]["rmse"]
+    assert by["volserve-precomputed"]["rmse"] < by["volserve-unshaded"]["rmse"]

@@ -89,6 +89,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "render":
         from .bench.render import main as bench_render
         return bench_render(args)
+    if args.what == "shading":
+        from .bench.shading import main as bench_shading
+        return bench_shading(args)
     from .bench.serve import main as bench_serve
     return bench_serve(args)
 
@@ -122,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(fn=cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks: speed against error")
-    b.add_argument("what", choices=["render", "serve"])
+    b.add_argument("what", choices=["render", "shading", "serve"])
     b.add_argument("--json", action="store_true", help="JSON Lines output")
     b.add_argument("--dataset", action="append", help="path or synthetic:KIND[:SIZE] (repeatable)")
     b.add_argument("--sizes", default="256,512")

@@ -17,7 +17,7 @@ MINMAX_BRICKS = "minmax_bricks"
 EMPTY_SPACE_MAP = "empty_space_map"
 GRADIENT_FIELD = "gradient_field"
 
-#: "auto" precomputes the gradient field up to this many voxels (512 x 256^2: 384 MiB of
+#: "auto" precomputes the gradient field up to this many voxels (512 x 256^2: 192 MiB of
 #: half-float RGB). Measured on aneurism 256^3 at 512^2 step 0.5 with shading: 748 ms per
 #: frame precomputed against 1135 ms on the fly (six extra trilinear fetches per sample),
 #: for a one-off 0.55 s OpenCL kernel; beyond the limit memory matters more than speed.
