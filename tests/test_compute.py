@@ -247,3 +247,14 @@ def test_single_precision_index_path_matches_its_oracle(ctx, monkeypatch):
     domain = (float(data.min()) + 100.0, float(data.max()) - 100.0)
     np.testing.assert_array_equal(empty_space_map(bricks, alpha, domain),
                                   oracles.empty_space_map(bricks, alpha, domain, real=np.float32))
+
+
+def test_histogram_matches_numpy_on_bin_edges(ctx):
+    """Integer data whose values fall exactly on bin edges (0 in [-499, 499] at 256 bins):
+    the bins are numpy.histogram's, which volume.info promises."""
+    rng = np.random.default_rng(1)
+    data = (rng.random((20, 30, 40)) * 1000 - 500).astype(np.int16)
+    lo, hi = float(data.min()), float(data.max())
+    for bins in (256, 64, 998):
+        ref, _ = np.histogram(data, bins=bins, range=(lo, hi))
+        np.testing.assert_array_equal(histogram(data, bins, (lo, hi)), ref)

@@ -75,11 +75,12 @@ def histogram(data: np.ndarray, bins: int = 256, value_range: tuple[float, float
     partials = np.empty((groups, bins), dtype=np.uint32)
     partials_buf = cl.Buffer(ctx.context, _MF.WRITE_ONLY, partials.nbytes)
     scale = bins / (hi - lo) if hi > lo else 0.0
+    step = (hi - lo) / bins
     for start in range(0, flat.size, chunk):
         piece = flat[start:start + chunk]
         buf = cl.Buffer(ctx.context, _MF.READ_ONLY | _MF.COPY_HOST_PTR, hostbuf=piece)
         kernel(ctx.queue, (groups * wg,), (wg,), buf, np.uint64(piece.size), real(lo), real(hi), real(scale),
-               np.uint32(bins), partials_buf, cl.LocalMemory(bins * 4))
+               real(step), np.uint32(bins), partials_buf, cl.LocalMemory(bins * 4))
         cl.enqueue_copy(ctx.queue, partials, partials_buf)
         # Each chunk holds < 2**32 voxels, so uint32 partials cannot overflow; the total is summed in int64.
         counts += partials.sum(axis=0, dtype=np.int64)

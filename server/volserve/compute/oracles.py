@@ -14,7 +14,8 @@ import numpy as np
 
 def histogram(data: np.ndarray, bins: int = 256, value_range: tuple[float, float] | None = None,
               real: type[np.floating] = np.float64) -> np.ndarray:
-    """Counts per bin: floor((v − lo)·bins/(hi − lo)), top value in the last bin, values outside [lo, hi] dropped."""
+    """Counts per bin as numpy.histogram: floor((v − lo)·bins/(hi − lo)) corrected against the edges
+    lo + i·step, top value in the last bin, values outside [lo, hi] dropped."""
     if value_range is None:
         value_range = (float(data.min()), float(data.max()))
     lo, hi = float(value_range[0]), float(value_range[1])
@@ -22,6 +23,10 @@ def histogram(data: np.ndarray, bins: int = 256, value_range: tuple[float, float
     v = data.reshape(-1).astype(real)
     v = v[(v >= real(lo)) & (v <= real(hi))]
     b = np.minimum(np.floor((v - real(lo)) * scale).astype(np.int64), bins - 1)
+    step = real((hi - lo) / bins)
+    low = (step > 0) & (b > 0) & (v < real(lo) + b.astype(real) * step)
+    high = (step > 0) & ~low & (b + 1 < bins) & (v >= real(lo) + (b + 1).astype(real) * step)
+    b = b - low + high
     return np.bincount(b, minlength=bins).astype(np.int64)
 
 

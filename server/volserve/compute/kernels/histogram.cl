@@ -1,4 +1,4 @@
-// Histogram of a scalar volume: bin = floor((v - lo) * bins/(hi - lo)), top value in the last bin; one local histogram per work-group.
+// Histogram of a scalar volume with numpy.histogram's bins (floor((v - lo)*bins/(hi - lo)) corrected against the edges lo + i*step), top value in the last bin.
 //
 // Build defines: VALUE_T (voxel type: uchar, ushort, short, float), REAL (float or double: the arithmetic of
 // the bin index, mirrored exactly by compute/oracles.py so counts can be compared exactly), USE_FP64 when REAL
@@ -8,7 +8,7 @@
 #endif
 
 __kernel void histogram(__global const VALUE_T *data, const ulong n,
-                        const REAL lo, const REAL hi, const REAL scale, const uint bins,
+                        const REAL lo, const REAL hi, const REAL scale, const REAL step, const uint bins,
                         __global uint *partials,      // (number of work-groups, bins): merged on the host
                         __local uint *local_hist)     // bins
 {
@@ -23,7 +23,13 @@ __kernel void histogram(__global const VALUE_T *data, const ulong n,
     for (ulong i = get_global_id(0); i < n; i += stride) {
         const REAL v = (REAL)data[i];
         if (v >= lo && v <= hi) {  // false for NaN too
-            const uint b = min((uint)floor((v - lo) * scale), bins - 1u);  // v == hi lands in the last bin
+            uint b = min((uint)floor((v - lo) * scale), bins - 1u);  // v == hi lands in the last bin
+            // The product rounds: a value on an edge (e.g. 0 in [-499, 499]) can land one bin low
+            // or high. Correct against the edges lo + i*step exactly as numpy.histogram does.
+            if (step > (REAL)0) {  // lo == hi: everything is in bin 0
+                if (b > 0u && v < lo + (REAL)b * step) b -= 1u;
+                else if (b + 1u < bins && v >= lo + (REAL)(b + 1u) * step) b += 1u;
+            }
             atomic_inc(&local_hist[b]);
         }
     }
