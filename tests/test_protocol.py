@@ -111,16 +111,9 @@ def test_core_valid_vectors(name, vector):
 
 @pytest.fixture(scope="module")
 def data_dir(tmp_path_factory) -> Path:
-    """The vectors' data-directory fixture: broken.nrrd (garbage), escape -> a folder outside, sub/."""
-    root = tmp_path_factory.mktemp("vectors")
-    data = root / "data"
-    (data / "sub").mkdir(parents=True)
-    (data / "broken.nrrd").write_bytes(b"NRRD0004\nthis is not a header\n\x00\x01garbage")
-    outside = root / "outside"
-    outside.mkdir()
-    (outside / "anything.nrrd").write_bytes(b"NRRD0004\n")
-    (data / "escape").symlink_to(outside, target_is_directory=True)
-    return data
+    """The vectors' data-directory fixture (proto/vectors/README.md): broken.nrrd, escape/, sub/."""
+    from gateway_helpers import make_data_dir
+    return make_data_dir(tmp_path_factory.mktemp("vectors"))
 
 
 async def _session_run(vector: dict, data_dir: Path, state_dir: Path) -> tuple[dict | None, list, dict]:
