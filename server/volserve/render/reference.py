@@ -137,22 +137,18 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
     idx = np.nonzero(hit)[0]
     out[~hit] = bg
     if idx.size:
-        kmax_all = np.ceil((t1_all[idx] - t0_all[idx]) / dt).astype(np.int64)
-        order = idx[np.argsort(kmax_all)]
+        k_all = np.maximum(np.ceil((t1_all[idx] - t0_all[idx]) / dt).astype(np.int64), 1)
+        by_length = np.argsort(k_all)
+        order, ks = idx[by_length], k_all[by_length]
         start = 0
         while start < len(order):
-            kmax = int(np.ceil((t1_all[order[start]] - t0_all[order[start]]) / dt))
-            # Grow the batch while it fits the sample budget (rays sorted by length).
+            # Rays sorted by sample count: grow the batch while batch size x longest ray fits the budget.
             end = start + 1
-            while end < len(order):
-                k_end = int(np.ceil((t1_all[order[end]] - t0_all[order[end]]) / dt))
-                if (end - start + 1) * max(k_end, 1) > _BATCH_SAMPLES:
-                    break
+            while end < len(order) and (end - start + 1) * ks[end] <= _BATCH_SAMPLES:
                 end += 1
             sel = order[start:end]
-            kmax = max(int(np.ceil((t1_all[sel[-1]] - t0_all[sel[-1]]) / dt)), 1)
             out[sel] = _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o_all[sel], d_all[sel],
-                                  t0_all[sel], t1_all[sel], j_all[sel], kmax, volume, light_dir)
+                                  t0_all[sel], t1_all[sel], j_all[sel], int(ks[end - 1]), volume, light_dir)
             start = end
         # Background behind the volume, as in the shader.
         out[idx] = out[idx] + (1.0 - out[idx, 3:4]) * bg

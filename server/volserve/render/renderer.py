@@ -117,9 +117,6 @@ class Renderer:
         img = np.frombuffer(data, dtype=np.float32).reshape(plan.height, plan.width, 4)
         return np.ascontiguousarray(img[::-1])
 
-    def finish(self) -> None:
-        self.ctx.finish()
-
     def stats(self) -> dict:
         return {**self.cache.stats(), "frames": self.frames}
 
