@@ -17,25 +17,25 @@ stays usable):
 
 from __future__ import annotations
 
-import json
 import logging
-import math
 import uuid
 from contextvars import ContextVar
 from dataclasses import dataclass
 from typing import Any, Awaitable, Callable
 
-from jsonschema import ValidationError
 from jsonschema.exceptions import best_match
+
+# The envelope, strict JSON and the error paths are shared with the Python client (one implementation).
+from volserve_proto.jsonrpc import (JSONRPC, RequestId, dumps, error_message, loads,  # noqa: F401
+                                    notification_message, request_message, result_message)
+from volserve_proto.validation import describe as _describe
+from volserve_proto.validation import pointer  # noqa: F401
 
 from . import schemas
 from .errors import InternalError, InvalidParams, InvalidRequest, MethodNotFound, ParseError, RpcError
 from .limits import Limits
 
 log = logging.getLogger("volserve.net")
-
-JSONRPC = "2.0"
-RequestId = str | int | None
 
 
 @dataclass(frozen=True)
@@ -107,34 +107,6 @@ current_request: ContextVar[Request] = ContextVar("current_request")
 
 # -- parsing ---------------------------------------------------------------------------
 
-class _NonFinite(ValueError):
-    pass
-
-
-def _reject_constant(name: str) -> Any:
-    raise _NonFinite(name)
-
-
-def _finite_float(text: str) -> float:
-    v = float(text)
-    if not math.isfinite(v):  # "1e999" parses to inf without passing through parse_constant
-        raise _NonFinite(text)
-    return v
-
-
-def loads(text: str | bytes) -> Any:
-    """Strict JSON: NaN, Infinity and overflowing numbers are parse errors, not floats."""
-    try:
-        return json.loads(text, parse_constant=_reject_constant, parse_float=_finite_float)
-    except _NonFinite as e:
-        raise ParseError(f"{e} is not a JSON number; send a finite number (or leave the field out)",
-                         {"reason": "non-finite number"}) from None
-    except RecursionError:
-        raise ParseError("message nests too deeply", {"reason": "depth"}) from None
-    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError is a ValueError
-        raise ParseError(f"message is not valid JSON: {e}", {"reason": "syntax"}) from None
-
-
 def parse_message(text: str | bytes) -> Request:
     """Parse one text message into a :class:`Request`.
 
@@ -160,42 +132,6 @@ def parse_message(text: str | bytes) -> Request:
         exc2.request_id = readable_id
         raise exc2
     return Request(id=rid, method=method, params=obj.get("params", {}), notification="id" not in obj)
-
-
-def _escape(token: Any) -> str:
-    return str(token).replace("~", "~0").replace("/", "~1")
-
-
-def pointer(err: ValidationError, prefix: str) -> str:
-    """RFC 6901 pointer of the offending field, from the message root.
-
-    For ``required`` and ``additionalProperties`` errors jsonschema points at the parent
-    object; we go one step further, to the missing or unexpected key, because that is
-    what a person has to fix.
-    """
-    parts = [_escape(p) for p in err.absolute_path]
-    inst = err.instance
-    if err.validator == "required" and isinstance(inst, dict):
-        missing = [k for k in err.validator_value if k not in inst]
-        if missing:
-            parts.append(_escape(missing[0]))
-    elif err.validator == "additionalProperties" and isinstance(inst, dict) and err.validator_value is False:
-        props = err.schema.get("properties", {}) if isinstance(err.schema, dict) else {}
-        extra = [k for k in inst if k not in props]
-        if extra:
-            parts.append(_escape(extra[0]))
-    return prefix + "".join("/" + p for p in parts)
-
-
-def _describe(err: ValidationError, prefix: str) -> str:
-    where = pointer(err, prefix) or "message"
-    text = err.message
-    if len(text) > 240:  # messages quote the instance; a huge instance must not become a huge error
-        text = text[:240] + "..."
-    if err.validator in ("oneOf", "anyOf") and isinstance(err.schema, dict) and err.schema.get("description"):
-        # "{...} is not valid under any of the given schemas" says nothing; the schema's prose does.
-        text = str(err.schema["description"])
-    return f"{where}: {text}"
 
 
 def validate_params(method: str, params: Any, limits: Limits | None = None) -> Any:
@@ -227,34 +163,6 @@ def validate_result(method: str, result: Any) -> None:
     err = best_match(schemas.validator(METHODS[method].result_schema_ref).iter_errors(result))
     if err is not None:
         raise AssertionError(f"{method} result violates its schema: {_describe(err, '/result')}")
-
-
-# -- encoding ----------------------------------------------------------------------------
-
-def result_message(rid: RequestId, result: Any) -> dict:
-    return {"jsonrpc": JSONRPC, "id": rid, "result": result}
-
-
-def error_message(rid: RequestId, error: RpcError) -> dict:
-    return {"jsonrpc": JSONRPC, "id": rid, "error": error.to_wire()}
-
-
-def request_message(rid: RequestId, method: str, params: Any | None = None) -> dict:
-    msg: dict[str, Any] = {"jsonrpc": JSONRPC, "method": method}
-    if params is not None:
-        msg["params"] = params
-    if rid is not None:
-        msg["id"] = rid
-    return msg
-
-
-def notification_message(method: str, params: dict) -> dict:
-    return {"jsonrpc": JSONRPC, "method": method, "params": params}
-
-
-def dumps(msg: Any) -> str:
-    """Compact JSON; refuses NaN so the server never sends what it would refuse to read."""
-    return json.dumps(msg, allow_nan=False, separators=(",", ":"))
 
 
 # -- dispatch ----------------------------------------------------------------------------

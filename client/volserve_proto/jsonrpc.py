@@ -1,0 +1,124 @@
+"""JSON-RPC 2.0 text messages of the volserve protocol: strict parsing, compact dumps, builders, method names.
+
+Sans-I/O and standard library only, so the thin client imports it without the server's stack.
+The server's dispatcher (``volserve.net.protocol``) parses with the same :func:`loads`, so a
+message one side refuses the other side refuses too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from .errors import ParseError, RpcError
+
+__all__ = [
+    "JSONRPC", "RequestId", "Method", "METHODS", "NOTIFICATIONS", "loads", "dumps", "request_message",
+    "notification_message", "result_message", "error_message",
+]
+
+JSONRPC = "2.0"
+RequestId = str | int | None
+
+
+@dataclass(frozen=True)
+class Method:
+    """One method of the protocol: ``noun.verb`` and its schema references (relative to
+    :data:`volserve_proto.schemas.BASE_URI`; the files are in ``proto/schemas``)."""
+
+    name: str
+    params: str
+    result: str
+
+
+#: The methods of protocol 1.0 (proto/README.md's table). The server registers a handler
+#: for each in ``volserve.net.handlers``; ``tests/test_thin_client.py`` fails when the two
+#: tables disagree on a name or a schema. Clients use the names; the schema references only
+#: serve the optional client-side validation (:mod:`.validation`).
+METHODS: dict[str, Method] = {m.name: m for m in (
+    Method("server.hello", "server.json#/$defs/hello_params", "server.json#/$defs/hello_result"),
+    Method("volume.list", "volume.json#/$defs/list_params", "volume.json#/$defs/list_result"),
+    Method("volume.open", "volume.json#/$defs/open_params", "volume.json#/$defs/opened"),
+    Method("volume.upload", "volume.json#/$defs/upload_params", "volume.json#/$defs/upload_result"),
+    Method("volume.commit", "volume.json#/$defs/commit_params", "volume.json#/$defs/opened"),
+    Method("volume.info", "volume.json#/$defs/id_params", "volume.json#/$defs/info"),
+    Method("volume.close", "volume.json#/$defs/id_params", "volume.json#/$defs/close_result"),
+    Method("tf.presets", "scene.json#/$defs/presets_params", "scene.json#/$defs/presets_result"),
+    Method("tf.sample", "scene.json#/$defs/sample_params", "scene.json#/$defs/sample_result"),
+    Method("scene.create", "scene.json#/$defs/create_params", "scene.json#/$defs/scene_result"),
+    Method("scene.update", "scene.json#/$defs/update_params", "scene.json#/$defs/update_result"),
+    Method("scene.get", "scene.json#/$defs/id_params", "scene.json#/$defs/scene_result"),
+    Method("scene.delete", "scene.json#/$defs/id_params", "scene.json#/$defs/delete_result"),
+    Method("scene.render", "render.json#/$defs/params", "render.json#/$defs/result"),
+    Method("frames.subscribe", "frames.json#/$defs/subscribe_params", "frames.json#/$defs/subscribe_result"),
+    Method("frames.ack", "frames.json#/$defs/ack_params", "frames.json#/$defs/empty_result"),
+    Method("frames.unsubscribe", "frames.json#/$defs/unsubscribe_params", "frames.json#/$defs/empty_result"),
+)}
+
+#: Server -> client notifications the client library handles by name.
+NOTIFICATIONS = ("frames.error", "server.shutdown")
+
+
+# -- parsing -------------------------------------------------------------------------------
+
+class _NonFinite(ValueError):
+    pass
+
+
+def _reject_constant(name: str) -> Any:
+    raise _NonFinite(name)
+
+
+def _finite_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):  # "1e999" parses to inf without passing through parse_constant
+        raise _NonFinite(text)
+    return v
+
+
+def loads(text: str | bytes) -> Any:
+    """Strict JSON: NaN, Infinity and overflowing numbers are parse errors, not floats.
+
+    Raises:
+        ParseError: with ``data.reason`` ``non-finite number``, ``depth`` or ``syntax``.
+    """
+    try:
+        return json.loads(text, parse_constant=_reject_constant, parse_float=_finite_float)
+    except _NonFinite as e:
+        raise ParseError(f"{e} is not a JSON number; send a finite number (or leave the field out)",
+                         {"reason": "non-finite number"}) from None
+    except RecursionError:
+        raise ParseError("message nests too deeply", {"reason": "depth"}) from None
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError is a ValueError
+        raise ParseError(f"message is not valid JSON: {e}", {"reason": "syntax"}) from None
+
+
+# -- encoding ------------------------------------------------------------------------------
+
+def dumps(msg: Any) -> str:
+    """Compact JSON; refuses NaN so neither side sends what the other would refuse to read."""
+    return json.dumps(msg, allow_nan=False, separators=(",", ":"))
+
+
+def request_message(rid: RequestId, method: str, params: Any | None = None) -> dict:
+    """A request (``rid`` None: a notification, which gets no reply)."""
+    msg: dict[str, Any] = {"jsonrpc": JSONRPC, "method": method}
+    if params is not None:
+        msg["params"] = params
+    if rid is not None:
+        msg["id"] = rid
+    return msg
+
+
+def notification_message(method: str, params: dict) -> dict:
+    return {"jsonrpc": JSONRPC, "method": method, "params": params}
+
+
+def result_message(rid: RequestId, result: Any) -> dict:
+    return {"jsonrpc": JSONRPC, "id": rid, "result": result}
+
+
+def error_message(rid: RequestId, error: RpcError) -> dict:
+    return {"jsonrpc": JSONRPC, "id": rid, "error": error.to_wire()}
