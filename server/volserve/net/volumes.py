@@ -16,6 +16,7 @@ import numpy as np
 from ..compute.fields import histogram as cl_histogram
 from ..tf.auto import BINS, auto_tf_from_histogram
 from ..volume import Volume
+from ..volume.paths import PathError, resolve_inside
 from .errors import FileNotFound, InvalidParams, PathOutsideDataDir
 
 
@@ -119,24 +120,27 @@ class VolumeCache:
 
 
 def resolve_data_path(data_dir: Path, rel: str) -> Path:
-    """Resolve a client path inside the data directory.
+    """Resolve a client path inside the data directory (through volume/paths.py, as readers do).
 
     Symlinks are followed before the check, so a link pointing out of the data
     directory is refused like ``../``.
 
     Raises:
-        PathOutsideDataDir (-32003), FileNotFound (-32004).
+        InvalidParams (-32602: NUL, lone surrogate, name too long), PathOutsideDataDir (-32003),
+        FileNotFound (-32004: missing, symlink loop, unreadable).
     """
-    root = data_dir.resolve()
-    if "\x00" in rel:
-        raise InvalidParams("path contains a NUL character", path="/params/path")
-    target = (root / rel).resolve()
-    if target != root and root not in target.parents:
-        raise PathOutsideDataDir(f"{rel!r} is outside the data directory; give a path relative to it "
-                                 "(volume.list shows what is there)")
-    if not target.exists():
-        raise FileNotFound(f"{rel!r}: no such file or folder in the data directory (volume.list shows what is there)")
-    return target
+    try:
+        return resolve_inside(data_dir, rel, must_exist=True)
+    except PathError as e:
+        if e.kind == "outside":
+            raise PathOutsideDataDir(f"{rel!r} is outside the data directory; give a path relative to it "
+                                     "(volume.list shows what is there)") from None
+        if e.kind == "bad name":
+            raise InvalidParams(f"/params/path: {e}", path="/params/path", reason="bad name") from None
+        if e.kind == "missing":
+            raise FileNotFound(f"{rel!r}: no such file or folder in the data directory "
+                               "(volume.list shows what is there)") from None
+        raise FileNotFound(f"{rel!r}: {str(e).split(': ', 1)[-1]}", reason=e.kind) from None
 
 
 @dataclass

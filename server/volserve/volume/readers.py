@@ -15,6 +15,7 @@ from .formats import dat, dicom, nifti, npy, nrrd, raw, stack, vti
 from .formats.common import dataset_name
 from .formats.raw import read_raw
 from .model import Volume, VolumeError
+from .paths import contained
 
 __all__ = ["open_volume", "list_datasets", "read_raw", "RAW_OPTIONS", "FILE_EXTENSIONS"]
 
@@ -70,10 +71,11 @@ def _sniff(path: Path) -> Callable[[Path], Volume] | None:
 def _header_for_raw(path: Path) -> Path | None:
     """A .nhdr or .dat beside a raw file that reads it, so the raw file opens without options."""
     target = path.resolve()
-    for candidate in sorted(path.parent.glob("*.nhdr")):
+    # Only headers whose own targets stay in the folder (a symlinked header is not read).
+    for candidate in sorted(contained(path.parent, list(path.parent.glob("*.nhdr")))):
         if target in {p.resolve() for p in nrrd.data_file_of(candidate)}:
             return candidate
-    for candidate in sorted(path.parent.glob("*.dat")):
+    for candidate in sorted(contained(path.parent, list(path.parent.glob("*.dat")))):
         ref = dat.raw_file_of(candidate)
         if ref is not None and ref.resolve() == target:
             return candidate
@@ -168,9 +170,11 @@ def _size(paths: list[Path]) -> int:
     return sum(p.stat().st_size for p in paths if p.is_file())
 
 
-def _scan(root: Path, directory: Path, depth: int, out: list[dict]) -> None:
+def _scan(root: Path, directory: Path, depth: int, out: list[dict], seen: set[Path]) -> None:
     try:
-        children = sorted(p for p in directory.iterdir() if not p.name.startswith("."))
+        # Entries whose targets leave the data directory are not there for clients (volume.open
+        # refuses them too): a symlink out would list names and sizes from outside.
+        children = sorted(contained(root, [p for p in directory.iterdir() if not p.name.startswith(".")]))
     except OSError as e:
         log.warning("%s: cannot list: %s", directory, e)
         return
@@ -201,11 +205,15 @@ def _scan(root: Path, directory: Path, depth: int, out: list[dict]) -> None:
     for d in children:
         if not d.is_dir():
             continue
+        real = d.resolve()
+        if real in seen:  # a link back up ("loop -> .") or a second link to the same folder
+            continue
+        seen.add(real)
         slices = dicom.dicom_files(d) or stack.stack_files(d)
         if len(slices) >= 2:
             out.append(_entry(root, d, d.name, _size(slices)))
         else:
-            _scan(root, d, depth + 1, out)
+            _scan(root, d, depth + 1, out, seen)
 
 
 def list_datasets(data_dir: str | Path) -> list[dict]:
@@ -216,13 +224,15 @@ def list_datasets(data_dir: str | Path) -> list[dict]:
     that a .nhdr or .dat header reads is not listed on its own, and a .dat
     whose raw file a .nhdr also reads is left out as a duplicate. Names are
     file names without extension, or the relative path where two would clash.
-    Only headers are read, so a listed file can still fail to open.
+    Only headers are read, so a listed file can still fail to open. Entries
+    whose symlinks lead out of ``data_dir`` are skipped, and each folder is
+    visited once (a ``loop -> .`` link adds nothing).
     """
-    root = Path(data_dir)
+    root = Path(data_dir).resolve()
     if not root.is_dir():
         raise VolumeError(f"{root}: no such directory")
     out: list[dict] = []
-    _scan(root, root, 0, out)
+    _scan(root, root, 0, out, {root})
     counts: dict[str, int] = {}
     for e in out:
         counts[e["name"]] = counts.get(e["name"], 0) + 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..model import Volume, VolumeError
+from ..paths import side_file
 from .common import library_errors, require_file
 from .raw import read_raw
 
@@ -34,13 +35,17 @@ def parse_dat(path: Path) -> dict[str, str]:
 
 
 def raw_file_of(path: Path) -> Path | None:
-    """The raw file a .dat header names, or None when it names none (used by list_datasets)."""
+    """The raw file a .dat header names, or None when it names none or one outside its folder
+    (used by list_datasets, which must not stat files outside the data directory)."""
     try:
         fields = parse_dat(path)
-    except VolumeError:
+        name = fields.get("objectfilename") or fields.get("rawfile")
+        if not name:
+            return None
+        side_file(path, name, "ObjectFileName")
+    except VolumeError:  # PathError included
         return None
-    name = fields.get("objectfilename") or fields.get("rawfile")
-    return (path.parent / name) if name else None
+    return path.parent / name
 
 
 def read_dat(path: str | Path) -> Volume:
@@ -68,6 +73,7 @@ def read_dat(path: str | Path) -> Volume:
     if len(dims) != 3 or len(spacing) != 3:
         raise VolumeError(f"{path}: Resolution and SliceThickness need three values each")
     endian = "big" if "big" in fields.get("byteorder", "little").lower() else "little"
-    vol = read_raw(path.parent / raw_name, dims, _FORMATS[fmt], endian, spacing, offset)
+    # Resolved inside the header's folder first: "ObjectFileName: ../../etc/passwd" is refused.
+    vol = read_raw(side_file(path, raw_name, "ObjectFileName"), dims, _FORMATS[fmt], endian, spacing, offset)
     vol.source = str(path)
     return vol

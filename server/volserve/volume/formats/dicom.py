@@ -10,6 +10,7 @@ import numpy as np
 import pydicom
 
 from ..model import Volume, VolumeError
+from ..paths import contained
 from .common import library_errors, make_volume
 from .dtypes import rescale
 
@@ -32,7 +33,9 @@ def is_dicom_file(path: Path) -> bool:
 
 def dicom_files(directory: Path) -> list[Path]:
     """The DICOM files directly inside a directory (not recursive)."""
-    return sorted(p for p in directory.iterdir() if not p.name.startswith(".") and is_dicom_file(p))
+    # Entries that are symlinks out of the folder are not part of the series (paths.py).
+    entries = contained(directory, [p for p in directory.iterdir() if not p.name.startswith(".")])
+    return sorted(p for p in entries if is_dicom_file(p))
 
 
 def _is_image(ds: pydicom.Dataset) -> bool:

@@ -8,6 +8,7 @@ import nrrd as pynrrd  # the pynrrd package; aliased so it is not mistaken for t
 import numpy as np
 
 from ..model import Volume, VolumeError
+from ..paths import side_file
 from .common import library_errors, make_volume, require_file, spacing_or_default
 
 
@@ -45,20 +46,45 @@ def _spacing(header: dict, path: Path) -> tuple[float, float, float]:
     return (1.0, 1.0, 1.0)
 
 
+def _named_data_file(header: dict) -> object:
+    """The ``data file`` value the way pynrrd reads it: ``datafile`` wins over ``data file``."""
+    return header.get("datafile", header.get("data file"))
+
+
+def detached_data_file(header: dict, path: Path) -> Path | None:
+    """The checked data file of a detached header (None: the voxels follow the header).
+
+    pynrrd would open whatever the header names, relative to the header or absolute;
+    this resolves it through :func:`~volserve.volume.paths.side_file` first, so
+    ``data file: ../../etc/passwd``, an absolute path or a symlink out of the header's
+    folder is refused before any byte of it is read.
+
+    Raises:
+        PathError: the name leaves the header's folder, loops, or is not a usable name.
+    """
+    name = _named_data_file(header)
+    if name is None:
+        return None
+    if not isinstance(name, str) or not name.strip():
+        raise VolumeError(f"{path}: data file {name!r} is not a file name")
+    # pynrrd reads one literal name (LIST and printf templates included, as names): check that one.
+    return side_file(path, name.strip())
+
+
 def data_file_of(path: Path) -> list[Path]:
-    """Files a detached header reads voxels from (used to hide them from dataset lists)."""
+    """Files a detached header reads voxels from (used to hide them from dataset lists).
+
+    A header whose data file lies outside its folder names nothing here, so listings
+    never stat files outside the data directory.
+    """
     try:
         with library_errors(path, "the NRRD header"), open(path, "rb") as fh:
             header = pynrrd.read_header(fh)
-    except VolumeError:
+        target = detached_data_file(header, path)
+    except VolumeError:  # PathError included
         return []
-    files = header.get("data file") or header.get("datafile")
-    if files is None:
-        return []
-    if isinstance(files, str):
-        files = [files]
-    # "LIST" and printf-style templates are rare; only literal names are hidden.
-    return [path.parent / f for f in files if isinstance(f, str) and "%" not in f and f != "LIST"]
+    # Listed by the name the header uses (beside the header), not by the resolved target.
+    return [] if target is None else [path.parent / str(_named_data_file(header)).strip()]
 
 
 def read_nrrd(path: str | Path) -> Volume:
@@ -83,6 +109,11 @@ def read_nrrd(path: str | Path) -> Volume:
         kind = str(header["type"])
         if kind not in _NRRD_TYPES:
             raise VolumeError(f"{path}: unsupported NRRD type {kind!r}")
+        data_file = detached_data_file(header, path)
+        if data_file is not None:
+            # pynrrd opens exactly the file we checked (an absolute name skips its own join).
+            header.pop("datafile", None)
+            header["data file"] = str(data_file)
         with library_errors(path, "NRRD voxels"):
             data = pynrrd.read_data(header, fh, str(path), index_order="C")
     if data.ndim > 3:

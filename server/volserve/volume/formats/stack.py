@@ -10,6 +10,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from ..model import Volume, VolumeError
+from ..paths import contained
 from .common import make_volume, require_file, spacing_or_default
 
 #: Slice image extensions a stack directory may hold.
@@ -25,6 +26,7 @@ def stack_files(directory: Path) -> list[Path]:
     """The slice images of a stack directory, in natural name order."""
     files = [p for p in directory.iterdir()
              if p.suffix.lower() in STACK_EXTENSIONS and p.is_file() and not p.name.startswith(".")]
+    files = contained(directory, files)  # a slice that is a symlink out of the folder is not read (paths.py)
     return sorted(files, key=lambda p: natural_key(p.name))
 
 
