@@ -72,10 +72,10 @@ channels:
         $ref: '#/components/messages/sceneDeleteRequest'
       sceneDeleteResult:
         $ref: '#/components/messages/sceneDeleteResult'
-      renderRequest:
-        $ref: '#/components/messages/renderRequest'
-      renderResult:
-        $ref: '#/components/messages/renderResult'
+      sceneRenderRequest:
+        $ref: '#/components/messages/sceneRenderRequest'
+      sceneRenderResult:
+        $ref: '#/components/messages/sceneRenderResult'
       framesSubscribeRequest:
         $ref: '#/components/messages/framesSubscribeRequest'
       framesSubscribeResult:
@@ -265,19 +265,19 @@ operations:
       messages:
         - $ref: '#/channels/ws/messages/sceneDeleteResult'
         - $ref: '#/channels/ws/messages/error'
-  render:
+  sceneRender:
     action: receive
-    title: render
+    title: scene.render
     summary: "One still; a binary frame (header.request = this id) precedes the result."
     channel:
       $ref: '#/channels/ws'
     messages:
-      - $ref: '#/channels/ws/messages/renderRequest'
+      - $ref: '#/channels/ws/messages/sceneRenderRequest'
     reply:
       channel:
         $ref: '#/channels/ws'
       messages:
-        - $ref: '#/channels/ws/messages/renderResult'
+        - $ref: '#/channels/ws/messages/sceneRenderResult'
         - $ref: '#/channels/ws/messages/error'
   framesSubscribe:
     action: receive
@@ -332,7 +332,7 @@ operations:
   frame:
     action: send
     title: frame
-    summary: Binary image of a render call or a subscription (at most limits.frames_in_flight unacknowledged per subscription).
+    summary: Binary image of a scene.render call or a subscription (at most limits.frames_in_flight unacknowledged per subscription).
     channel:
       $ref: '#/channels/ws'
     messages:
@@ -677,9 +677,9 @@ components:
               properties:
                 result:
                   $ref: './schemas/scene.json#/$defs/delete_result'
-    renderRequest:
-      name: render
-      title: render request
+    sceneRenderRequest:
+      name: scene.render
+      title: scene.render request
       summary: "One still; a binary frame (header.request = this id) precedes the result."
       payload:
         schemaFormat: application/schema+json;version=2020-12
@@ -690,11 +690,11 @@ components:
               required: [id, method]
               properties:
                 method:
-                  const: render
+                  const: scene.render
                 params:
                   $ref: './schemas/render.json#/$defs/params'
-    renderResult:
-      name: render result
+    sceneRenderResult:
+      name: scene.render result
       payload:
         schemaFormat: application/schema+json;version=2020-12
         schema:

@@ -30,8 +30,9 @@ from volserve.net.errors import (ERRORS_BY_CODE, InternalError, InvalidParams, L
                                  UnknownId, from_wire)
 from volserve.net.framing import unpack_binary  # noqa: E402
 from volserve.net.limits import Limits  # noqa: E402
-from volserve.net.protocol import (METHODS, Dispatcher, MethodSpec, Request, loads, parse_message,  # noqa: E402
-                                   register_method, validate_params)
+from volserve.net.handlers import METHODS  # noqa: E402
+from volserve.net.protocol import (Dispatcher, MethodSpec, MethodTable, Request, loads, parse_message,  # noqa: E402
+                                   validate_params)
 
 VECTORS = ROOT / "proto" / "vectors"
 DUMMY_STATE = {"scene": "s-dummy", "volume": "v-dummy", "subscription": "f-dummy", "upload": "u-dummy"}
@@ -91,7 +92,7 @@ def test_vector_files_are_well_formed():
 
 @pytest.mark.parametrize("name,vector", INVALID, ids=[n for n, _ in INVALID])
 def test_core_invalid_vectors(name, vector):
-    parsed = Dispatcher(Limits()).parse(substitute(vector["message"], DUMMY_STATE))
+    parsed = Dispatcher(METHODS, Limits()).parse(substitute(vector["message"], DUMMY_STATE))
     if vector["layer"] == "core":
         assert isinstance(parsed, dict), f"{name}: the core accepted it"
         check_error(parsed, vector["expect"], name)
@@ -102,7 +103,7 @@ def test_core_invalid_vectors(name, vector):
 
 @pytest.mark.parametrize("name,vector", VALID, ids=[n for n, _ in VALID])
 def test_core_valid_vectors(name, vector):
-    parsed = Dispatcher(Limits()).parse(substitute(vector["message"], DUMMY_STATE))
+    parsed = Dispatcher(METHODS, Limits()).parse(substitute(vector["message"], DUMMY_STATE))
     assert isinstance(parsed, Request), f"{name}: {parsed}"
     assert parsed.notification == bool(vector["expect"].get("no_response")), name
 
@@ -129,10 +130,11 @@ async def _session_run(vector: dict, data_dir: Path, state_dir: Path) -> tuple[d
     out: list = []
     session = Session(services, out.append)
     try:
-        vol = await session.volume_open({"synthetic": {"kind": "sphere", "size": 16}})
-        scene = await session.scene_create({"volume": vol["id"]})
-        sub = await session.frames_subscribe({"scene": scene["id"], "width": 8, "height": 8, "format": "raw"})
-        up = await session.volume_upload({"name": "partial", "dims": [512, 512, 8], "dtype": "u1"})
+        vol = await session.request("volume.open", {"synthetic": {"kind": "sphere", "size": 16}})
+        scene = await session.request("scene.create", {"volume": vol["id"]})
+        sub = await session.request("frames.subscribe", {"scene": scene["id"], "width": 8, "height": 8,
+                                                         "format": "raw"})
+        up = await session.request("volume.upload", {"name": "partial", "dims": [512, 512, 8], "dtype": "u1"})
         state = {"volume": vol["id"], "scene": scene["id"], "subscription": sub["subscription"],
                  "upload": up["upload"]}
         await asyncio.sleep(0.01)  # let the subscription's first frame go out before we count
@@ -178,42 +180,60 @@ def test_session_valid_vectors(name, vector, data_dir, tmp_path):
 # -- the method table and the dispatcher ---------------------------------------------------
 
 def test_every_method_has_resolvable_schemas_and_a_handler():
-    from volserve.net.session import build_dispatcher
-    d = build_dispatcher(Limits())
-    assert d.methods == frozenset(METHODS)
+    d = Dispatcher(METHODS, Limits())
+    assert d.methods == frozenset(METHODS) and len(METHODS) >= 16
     for name, spec in METHODS.items():
-        assert schemas.schema_at(spec.params_schema_ref) is not None, name
-        assert schemas.schema_at(spec.result_schema_ref) is not None, name
+        assert spec.name == name and spec.handler is not None, name
+        assert schemas.schema_at(spec.params) is not None, name
+        assert schemas.schema_at(spec.result) is not None, name
 
 
-def test_readme_lists_every_method():
-    readme = (ROOT / "proto" / "README.md").read_text()
-    for name in METHODS:
-        assert f"| `{name}` |" in readme, f"{name} missing from the method table in proto/README.md"
+def test_handlers_live_in_the_module_of_their_noun():
+    module_of = {"server": "server", "volume": "volumes", "scene": "scenes", "frames": "frames", "tf": "tf"}
+    for name, spec in METHODS.items():
+        noun = name.split(".")[0] if "." in name else "scene"
+        assert spec.handler.__module__ == f"volserve.net.handlers.{module_of[noun]}", name
+
+
+def _table(*names: str, handler=None) -> MethodTable:
+    t = MethodTable()
+    for n in names:
+        spec = METHODS[n]
+        t.register(MethodSpec(n, spec.params, spec.result, handler, spec.concurrent, spec.checks))
+    return t
 
 
 def test_registering_twice_raises():
-    with pytest.raises(ValueError, match="already registered"):
-        register_method("server.hello", MethodSpec("server.json#/$defs/hello_params", "server.json#/$defs/hello_result"))
-    d = Dispatcher()
+    t = MethodTable()
 
     async def h(ctx, params):
         return {}
 
-    d.register("tf.presets", h)
+    t.method("tf.presets", params="scene.json#/$defs/presets_params", result="scene.json#/$defs/presets_result")(h)
     with pytest.raises(ValueError, match="already registered"):
-        d.register("tf.presets", h)
-    with pytest.raises(ValueError, match="not in the protocol"):
-        d.register("no.such", h)
+        t.method("tf.presets", params="scene.json#/$defs/presets_params",
+                 result="scene.json#/$defs/presets_result")(h)
+    with pytest.raises(ValueError, match="already registered"):
+        METHODS.register(MethodSpec("server.hello", "server.json#/$defs/hello_params",
+                                    "server.json#/$defs/hello_result"))
+    with pytest.raises(ValueError, match="noun.verb"):
+        t.register(MethodSpec("Frames-Ack", "frames.json#/$defs/ack_params", "frames.json#/$defs/empty_result"))
+    with pytest.raises(ValueError, match="unknown check"):
+        t.register(MethodSpec("frames.ack", "frames.json#/$defs/ack_params", "frames.json#/$defs/empty_result",
+                              checks=("imgae",)))
+
+
+def test_a_declared_method_without_handler_is_not_available():
+    reply = asyncio.run(Dispatcher(_table("tf.presets")).handle(
+        '{"jsonrpc":"2.0","id":3,"method":"tf.presets","params":{}}', None))
+    assert reply["error"]["code"] == -32601 and "not available" in reply["error"]["message"]
 
 
 def test_internal_error_sends_an_id_not_a_traceback(caplog):
-    d = Dispatcher()
-
     async def boom(ctx, params):
         raise KeyError("secret detail")
 
-    d.register("tf.presets", boom)
+    d = Dispatcher(_table("tf.presets", handler=boom))
     with caplog.at_level(logging.ERROR, logger="volserve.net"):
         reply = asyncio.run(d.handle('{"jsonrpc":"2.0","id":7,"method":"tf.presets","params":{}}', None))
     err = reply["error"]
@@ -225,36 +245,31 @@ def test_internal_error_sends_an_id_not_a_traceback(caplog):
 
 
 def test_rpc_errors_from_handlers_keep_code_and_data():
-    d = Dispatcher()
-
     async def missing(ctx, params):
         raise UnknownId("scene", "s-x", path="/params/id")
 
-    d.register("scene.get", missing)
+    d = Dispatcher(_table("scene.get", handler=missing))
     reply = asyncio.run(d.handle('{"jsonrpc":"2.0","id":"a","method":"scene.get","params":{"id":"s-x"}}', None))
     assert reply == {"jsonrpc": "2.0", "id": "a", "error": UnknownId("scene", "s-x", path="/params/id").to_wire()}
 
 
 def test_check_results_catches_handlers_drifting_from_the_schema():
-    d = Dispatcher(check_results=True)
-
     async def bad(ctx, params):
         return {"presets": "not a list"}
 
-    d.register("tf.presets", bad)
+    d = Dispatcher(_table("tf.presets", handler=bad), check_results=True)
     reply = asyncio.run(d.handle('{"jsonrpc":"2.0","id":1,"method":"tf.presets"}', None))
     assert reply["error"]["code"] == InternalError.code
 
 
 def test_notifications_are_never_answered():
-    d = Dispatcher()
     calls = []
 
     async def h(ctx, params):
         calls.append(params)
         raise UnknownId("subscription", "x")
 
-    d.register("frames.ack", h)
+    d = Dispatcher(_table("frames.ack", handler=h))
     assert asyncio.run(d.handle('{"jsonrpc":"2.0","method":"frames.ack","params":{"subscription":"x","seq":1}}', None)) is None
     assert calls == [{"subscription": "x", "seq": 1}]
     # invalid params of a notification: dropped (logged), not answered
@@ -280,12 +295,12 @@ def test_strict_json():
 
 def test_limits_checked_after_schema_and_configurable():
     small = Limits(max_image_side=256, max_image_pixels=256 * 128)
-    validate_params("render", {"scene": "s", "width": 256, "height": 128}, small)
+    validate_params("scene.render", {"scene": "s", "width": 256, "height": 128}, small)
     with pytest.raises(LimitExceeded) as e:
-        validate_params("render", {"scene": "s", "width": 256, "height": 129}, small)
+        validate_params("scene.render", {"scene": "s", "width": 256, "height": 129}, small)
     assert e.value.data == {"limit": "max_image_pixels", "value": 256 * 129, "max": 256 * 128, "path": "/params/width"}
     with pytest.raises(InvalidParams):  # the schema comes first: a string is not "too big"
-        validate_params("render", {"scene": "s", "width": "9999", "height": 1}, small)
+        validate_params("scene.render", {"scene": "s", "width": "9999", "height": 1}, small)
 
 
 def test_errors_round_trip_through_the_wire_form():
@@ -331,5 +346,45 @@ def test_asyncapi_references_existing_schemas():
     assert refs, "asyncapi.yaml should reference the JSON schemas"
     for file, fragment in refs:
         schemas.schema_at(f"{Path(file).name}#{fragment}")
-    for name in METHODS:
-        assert name in text, f"{name} missing from asyncapi.yaml"
+
+
+def _yaml_blocks(section: str, indent: int) -> dict[str, str]:
+    """``key: block`` of the mapping at ``indent`` spaces in a (regular, hand-written) YAML section."""
+    pad = " " * indent
+    parts = re.split(rf"^{pad}([\w.-]+):\n", section, flags=re.M)
+    return {parts[i]: parts[i + 1] for i in range(1, len(parts) - 1, 2)}
+
+
+def asyncapi_methods() -> dict[str, tuple[str, str]]:
+    """method -> (params ref, result ref) as proto/asyncapi.yaml's operations and messages say."""
+    text = (ROOT / "proto" / "asyncapi.yaml").read_text()
+    operations = text.split("\noperations:\n", 1)[1].split("\ncomponents:\n", 1)[0]
+    messages = _yaml_blocks(text.split("\n  messages:\n", 2)[-1], 4)
+
+    def ref(message: str, field: str) -> str:
+        m = re.search(rf"^\s+{field}:\n\s+\$ref: '\./schemas/([\w.]+#[^']+)'", messages[message], re.M)
+        assert m, f"asyncapi.yaml: message {message} has no {field} $ref"
+        return m.group(1)
+
+    out = {}
+    for block in _yaml_blocks(operations, 2).values():
+        title = re.search(r"^    title: (.+)$", block, re.M).group(1)
+        if "action: receive" not in block or "." not in title:
+            continue  # binary upload chunks, server -> client messages
+        request, result = re.findall(r"#/channels/ws/messages/(\w+)'", block)[:2]
+        out[title] = (ref(request, "params"), ref(result, "result"))
+    return out
+
+
+def readme_methods() -> dict[str, str]:
+    """method -> its ``runs`` column (concurrent / in order) in proto/README.md's method table."""
+    readme = (ROOT / "proto" / "README.md").read_text()
+    table = readme.split("## Methods", 1)[1].split("###", 1)[0]
+    return {m.group(1): m.group(2).strip() for m in re.finditer(r"^\| `([\w.]+)` \|.*\|([^|]+)\|$", table, re.M)}
+
+
+def test_readme_asyncapi_and_registry_agree():
+    registry = {name: (spec.params, spec.result) for name, spec in METHODS.items()}
+    assert asyncapi_methods() == registry
+    runs = {name: "concurrent" if spec.concurrent else "in order" for name, spec in METHODS.items()}
+    assert readme_methods() == runs

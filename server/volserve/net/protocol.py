@@ -9,7 +9,7 @@ stays usable):
 
 1. JSON text, no NaN/Infinity/overflowing numbers            -> -32700
 2. one JSON-RPC 2.0 request object (``envelope.json``)       -> -32600 (batches too)
-3. a method in :data:`METHODS`                               -> -32601
+3. a method in the :class:`MethodTable`                     -> -32601
 4. params against the method's schema, first error by best_match -> -32602 with data.path
 5. stateless limits (image size, upload size)                -> -32002 with data.path
 6. the handler (domain errors: -32001, -32003 ... -32007; a bug: -32603 with an error id)
@@ -18,7 +18,10 @@ stays usable):
 from __future__ import annotations
 
 import logging
+import math
+import re
 import uuid
+from collections.abc import Iterator, Mapping
 from contextvars import ContextVar
 from dataclasses import dataclass
 from typing import Any, Awaitable, Callable
@@ -37,54 +40,89 @@ from .limits import Limits
 
 log = logging.getLogger("volserve.net")
 
+Handler = Callable[[Any, Any], Awaitable[Any]]
+
+#: Stateless limit checks a method may name (run after its params schema): name -> check(limits, params).
+CHECKS: dict[str, Callable[[Limits, Any], None]] = {
+    "image": lambda limits, p: limits.check_image(int(p["width"]), int(p["height"])),
+    "volume_bytes": lambda limits, p: limits.check_volume_bytes(
+        math.prod(int(d) for d in p["dims"]) * ITEMSIZE[p["dtype"]], path="/params/dims"),
+}
+
+_METHOD_NAME = re.compile(r"^[a-z]+\.[a-z_]+$")
+
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """One protocol method: schema references (relative to schemas.BASE_URI) and stateless checks."""
+    """One protocol method: its schemas (references relative to schemas.BASE_URI), checks and handler.
 
-    params_schema_ref: str
-    result_schema_ref: str
-    #: names of stateless limit checks run after schema validation: "image", "volume_bytes"
+    Attributes:
+        name: ``noun.verb``.
+        params, result: schema references, e.g. ``"scene.json#/$defs/update_params"``.
+        handler: ``async handler(context, params) -> result`` (None: declared, not served here).
+        concurrent: may run while later messages of the connection are handled (slow: disk,
+            worker); everything else runs in arrival order.
+        checks: names in :data:`CHECKS`, run after the params schema.
+    """
+
+    name: str
+    params: str
+    result: str
+    handler: Handler | None = None
+    concurrent: bool = False
     checks: tuple[str, ...] = ()
 
 
-#: The one method table: ``noun.verb`` -> schemas. Keep in step with proto/README.md.
-METHODS: dict[str, MethodSpec] = {}
+class MethodTable(Mapping[str, MethodSpec]):
+    """The one method table: ``noun.verb`` -> :class:`MethodSpec`; registering a name twice raises."""
+
+    def __init__(self) -> None:
+        self._specs: dict[str, MethodSpec] = {}
+
+    def register(self, spec: MethodSpec) -> MethodSpec:
+        if not _METHOD_NAME.match(spec.name):
+            raise ValueError(f"method name {spec.name!r} is not noun.verb")
+        if spec.name in self._specs:
+            raise ValueError(f"method {spec.name!r} is already registered")
+        unknown = [c for c in spec.checks if c not in CHECKS]
+        if unknown:
+            raise ValueError(f"method {spec.name!r}: unknown check {unknown[0]!r}; known: {sorted(CHECKS)}")
+        self._specs[spec.name] = spec
+        return spec
+
+    def method(self, name: str, *, params: str, result: str, concurrent: bool = False,
+               checks: tuple[str, ...] = ()) -> Callable[[Handler], Handler]:
+        """Decorator: register the decorated coroutine function as the handler of ``name``."""
+        def deco(fn: Handler) -> Handler:
+            self.register(MethodSpec(name, params, result, fn, concurrent, tuple(checks)))
+            return fn
+        return deco
+
+    def __getitem__(self, name: str) -> MethodSpec:
+        return self._specs[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._specs)
+
+    def __len__(self) -> int:
+        return len(self._specs)
+
+
+def default_table() -> MethodTable:
+    """The server's table (``volserve.net.handlers``), imported on first use.
+
+    Only for callers that name no table (the Python client's optional validation until it
+    moves to volserve_proto); importing it here at module level would pull the handlers'
+    asyncio layer into this sans-I/O core.
+    """
+    from .handlers import METHODS  # noqa: PLC0415 - deliberately lazy, see above
+    return METHODS
+
 
 #: Server -> client notifications and their params schemas.
 NOTIFICATIONS: dict[str, str] = {
     "frames.error": "frames.json#/$defs/error_notification_params",
 }
-
-
-def register_method(name: str, spec: MethodSpec) -> None:
-    """Add a method to :data:`METHODS`; a name registered twice is a programming error."""
-    if name in METHODS:
-        raise ValueError(f"method {name!r} is already registered")
-    METHODS[name] = spec
-
-
-for _name, _spec in {
-    "server.hello": MethodSpec("server.json#/$defs/hello_params", "server.json#/$defs/hello_result"),
-    "volume.list": MethodSpec("volume.json#/$defs/list_params", "volume.json#/$defs/list_result"),
-    "volume.open": MethodSpec("volume.json#/$defs/open_params", "volume.json#/$defs/opened"),
-    "volume.upload": MethodSpec("volume.json#/$defs/upload_params", "volume.json#/$defs/upload_result",
-                                ("volume_bytes",)),
-    "volume.commit": MethodSpec("volume.json#/$defs/commit_params", "volume.json#/$defs/opened"),
-    "volume.info": MethodSpec("volume.json#/$defs/id_params", "volume.json#/$defs/info"),
-    "volume.close": MethodSpec("volume.json#/$defs/id_params", "volume.json#/$defs/close_result"),
-    "tf.presets": MethodSpec("scene.json#/$defs/presets_params", "scene.json#/$defs/presets_result"),
-    "scene.create": MethodSpec("scene.json#/$defs/create_params", "scene.json#/$defs/scene_result"),
-    "scene.update": MethodSpec("scene.json#/$defs/update_params", "scene.json#/$defs/update_result"),
-    "scene.get": MethodSpec("scene.json#/$defs/id_params", "scene.json#/$defs/scene_result"),
-    "scene.delete": MethodSpec("scene.json#/$defs/id_params", "scene.json#/$defs/delete_result"),
-    "render": MethodSpec("render.json#/$defs/params", "render.json#/$defs/result", ("image",)),
-    "frames.subscribe": MethodSpec("frames.json#/$defs/subscribe_params", "frames.json#/$defs/subscribe_result",
-                                   ("image",)),
-    "frames.ack": MethodSpec("frames.json#/$defs/ack_params", "frames.json#/$defs/empty_result"),
-    "frames.unsubscribe": MethodSpec("frames.json#/$defs/unsubscribe_params", "frames.json#/$defs/empty_result"),
-}.items():
-    register_method(_name, _spec)
 
 ITEMSIZE = {"u1": 1, "u2": 2, "i2": 2, "f4": 4}
 
@@ -100,15 +138,15 @@ class Request:
 
 
 #: The request whose handler is running (set by :meth:`Dispatcher.call`), for the few handlers
-#: that need its id (``render`` tags its binary frame with it). A ContextVar, so concurrent
+#: that need its id (``scene.render`` tags its binary frame with it). A ContextVar, so concurrent
 #: calls in separate tasks each see their own.
 current_request: ContextVar[Request] = ContextVar("current_request")
 
 
 # -- parsing ---------------------------------------------------------------------------
 
-def parse_message(text: str | bytes) -> Request:
-    """Parse one text message into a :class:`Request`.
+def parse_message(text: str | bytes, table: Mapping[str, MethodSpec] | None = None) -> Request:
+    """Parse one text message into a :class:`Request` for a method of ``table`` (default: the server's).
 
     Raises:
         ParseError, InvalidRequest, MethodNotFound: with ``request_id`` set when the id
@@ -127,15 +165,16 @@ def parse_message(text: str | bytes) -> Request:
         exc.request_id = readable_id
         raise exc
     method = obj["method"]
-    if method not in METHODS:
+    if method not in (default_table() if table is None else table):
         exc2 = MethodNotFound(method)
         exc2.request_id = readable_id
         raise exc2
     return Request(id=rid, method=method, params=obj.get("params", {}), notification="id" not in obj)
 
 
-def validate_params(method: str, params: Any, limits: Limits | None = None) -> Any:
-    """Check ``params`` against the method's schema, then its stateless limits.
+def validate_params(method: str, params: Any, limits: Limits | None = None,
+                    table: Mapping[str, MethodSpec] | None = None) -> Any:
+    """Check ``params`` against the method's schema (``table``: default the server's), then its stateless limits.
 
     Returns the params unchanged. Note that JSON Schema counts ``512.0`` as an integer:
     handlers convert with ``int()`` where they need one.
@@ -143,64 +182,48 @@ def validate_params(method: str, params: Any, limits: Limits | None = None) -> A
     Raises:
         MethodNotFound, InvalidParams (data.path = first error by best_match), LimitExceeded.
     """
-    spec = METHODS.get(method)
+    spec = (default_table() if table is None else table).get(method)
     if spec is None:
         raise MethodNotFound(method)
-    err = best_match(schemas.validator(spec.params_schema_ref).iter_errors(params))
+    err = best_match(schemas.validator(spec.params).iter_errors(params))
     if err is not None:
         raise InvalidParams(_describe(err, "/params"), path=pointer(err, "/params"), reason=str(err.validator))
     if limits is not None:
-        if "image" in spec.checks:
-            limits.check_image(int(params["width"]), int(params["height"]))
-        if "volume_bytes" in spec.checks:
-            x, y, z = (int(d) for d in params["dims"])
-            limits.check_volume_bytes(x * y * z * ITEMSIZE[params["dtype"]], path="/params/dims")
+        for check in spec.checks:
+            CHECKS[check](limits, params)
     return params
 
 
-def validate_result(method: str, result: Any) -> None:
+def validate_result(method: str, result: Any, table: Mapping[str, MethodSpec] | None = None) -> None:
     """Check a handler's result against the method's result schema (tests, strict servers)."""
-    err = best_match(schemas.validator(METHODS[method].result_schema_ref).iter_errors(result))
+    spec = (default_table() if table is None else table)[method]
+    err = best_match(schemas.validator(spec.result).iter_errors(result))
     if err is not None:
         raise AssertionError(f"{method} result violates its schema: {_describe(err, '/result')}")
 
 
 # -- dispatch ----------------------------------------------------------------------------
 
-Handler = Callable[[Any, Any], Awaitable[Any]]
-
-
 class Dispatcher:
-    """Maps methods to async handlers ``handler(context, params)`` and errors to wire form.
+    """Runs the handlers of a :class:`MethodTable` ``handler(context, params)``; errors to wire form.
 
     Args:
+        table: the methods served (the server's is ``volserve.net.handlers.METHODS``).
         limits: stateless limits checked after schema validation (None: skip).
         check_results: validate every result against its schema (tests run with it on,
             so a handler drifting from the contract fails loudly).
     """
 
-    def __init__(self, limits: Limits | None = None, check_results: bool = False) -> None:
+    def __init__(self, table: Mapping[str, MethodSpec], limits: Limits | None = None,
+                 check_results: bool = False) -> None:
+        self.table = table
         self.limits = limits
         self.check_results = check_results
-        self._handlers: dict[str, Handler] = {}
-
-    def register(self, method: str, handler: Handler) -> None:
-        if method not in METHODS:
-            raise ValueError(f"{method!r} is not in the protocol's method table")
-        if method in self._handlers:
-            raise ValueError(f"a handler for {method!r} is already registered")
-        self._handlers[method] = handler
-
-    def method(self, name: str) -> Callable[[Handler], Handler]:
-        """Decorator form of :meth:`register`."""
-        def deco(fn: Handler) -> Handler:
-            self.register(name, fn)
-            return fn
-        return deco
 
     @property
     def methods(self) -> frozenset[str]:
-        return frozenset(self._handlers)
+        """The methods this dispatcher can run (declared and with a handler)."""
+        return frozenset(name for name, spec in self.table.items() if spec.handler is not None)
 
     def parse(self, text: str | bytes) -> Request | dict:
         """Parse and validate one message: a :class:`Request` ready for :meth:`call`, or the error reply.
@@ -210,11 +233,11 @@ class Dispatcher:
         to send, the problem is only logged.
         """
         try:
-            req = parse_message(text)
+            req = parse_message(text, self.table)
         except RpcError as e:
             return error_message(e.request_id, e)
         try:
-            params = validate_params(req.method, req.params, self.limits)
+            params = validate_params(req.method, req.params, self.limits, self.table)
         except RpcError as e:
             if req.notification:
                 log.info("dropped invalid notification %s: %s", req.method, e.message)
@@ -226,12 +249,12 @@ class Dispatcher:
         """Run the handler of a validated request; the reply, or None for a notification."""
         token = current_request.set(req)
         try:
-            handler = self._handlers.get(req.method)
-            if handler is None:
+            spec = self.table.get(req.method)
+            if spec is None or spec.handler is None:
                 raise MethodNotFound(req.method, message=f"method {req.method!r} is not available on this server")
-            result = await handler(context, req.params)
+            result = await spec.handler(context, req.params)
             if self.check_results:
-                validate_result(req.method, result)
+                validate_result(req.method, result, self.table)
         except RpcError as e:
             if req.notification:
                 log.info("notification %s failed: %s", req.method, e.message)
