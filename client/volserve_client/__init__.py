@@ -1,21 +1,23 @@
 """Python client of volserve: ``AsyncClient`` (asyncio) and ``Client`` (blocking).
 
-Errors from the server are raised as the classes of :mod:`volserve.net.errors`
-(``InvalidParams``, ``UnknownId``, ...), re-exported here.
+Installs with websockets and numpy only (``pip install ./client``; ``[images]`` adds Pillow to
+decode JPEG/PNG frames). Errors from the server are raised as the classes of
+:mod:`volserve_proto.errors` (``InvalidParams``, ``UnknownId``, ...), re-exported here; the
+server raises the very same classes.
 """
 
-from volserve.net.errors import (BadVolume, FileNotFound, InternalError, InvalidParams, InvalidRequest,
-                                 LimitExceeded, MethodNotFound, ParseError, PathOutsideDataDir, RenderFailed,
-                                 RpcError, UnknownId, UploadError)
+from volserve_proto.errors import (BadVolume, FileNotFound, InternalError, InvalidParams, InvalidRequest,
+                                   LimitExceeded, MethodNotFound, ParseError, PathOutsideDataDir, RenderFailed,
+                                   RpcError, UnknownId, UploadError)
 
-from .client import (AsyncClient, ConnectError, Datasets, Hello, Histogram, Preset, Scene, SceneVersion,
-                     Subscription, Volume, VolumeInfo)
+from .client import (AsyncClient, ConnectError, Datasets, Hello, Histogram, Preset, Renderer, Scene, SceneVersion,
+                     Subscription, TfSample, Volume, VolumeInfo)
 from .frames import Frame
 from .sync import Client, SyncSubscription
 
 __all__ = [
     "AsyncClient", "BadVolume", "Client", "ConnectError", "Datasets", "FileNotFound", "Frame", "Hello", "Histogram",
     "InternalError", "InvalidParams", "InvalidRequest", "LimitExceeded", "MethodNotFound", "ParseError",
-    "PathOutsideDataDir", "Preset", "RenderFailed", "RpcError", "Scene", "SceneVersion", "Subscription",
-    "SyncSubscription", "UnknownId", "UploadError", "Volume", "VolumeInfo",
+    "PathOutsideDataDir", "Preset", "RenderFailed", "Renderer", "RpcError", "Scene", "SceneVersion", "Subscription",
+    "SyncSubscription", "TfSample", "UnknownId", "UploadError", "Volume", "VolumeInfo",
 ]

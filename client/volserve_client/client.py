@@ -1,14 +1,16 @@
 """Asyncio client of the volserve protocol: one method per RPC, typed results, frame streams.
 
-Reuses the server's sans-I/O core (``volserve.net``): the method table and params
-schemas (optional validation before sending), the error classes (a server error is
-raised as the same class, e.g. :class:`~volserve.net.errors.UnknownId`), and the
-binary framing. Usage::
+Depends on :mod:`volserve_proto` only (never on the server package): the error classes
+(a server error is raised as the same class, e.g. :class:`~volserve_proto.errors.UnknownId`),
+strict JSON and the message builders, the binary framing, and — where jsonschema and the
+schema files are present — params validation before sending. Enumerations and defaults
+(renderers, compositing forms, colormaps, presets, the default render options) come from
+:meth:`AsyncClient.hello`, never from copies in this package. Usage::
 
     async with AsyncClient.connect("ws://localhost:8765/ws", token=None) as c:
         vol = await c.open_volume(synthetic={"kind": "sphere", "size": 64})
         scene = await c.create_scene(vol, render={"compositing": "mip"})
-        frame = await c.render(scene, 256, 256)            # raw float32 by default
+        frame = await c.render(scene, 256, 256)            # scene.render; raw float32 by default
         img = frame.array()                                  # (256, 256, 4)
         async with await c.subscribe(scene, 512, 512, "jpeg") as frames:
             async for f in frames:                           # acked automatically
@@ -28,10 +30,11 @@ import numpy as np
 from websockets.asyncio.client import ClientConnection, connect as ws_connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
-from volserve.net.errors import RpcError, from_wire
-from volserve.net.framing import pack_binary, unpack_binary
-from volserve.net.protocol import dumps, request_message, validate_params
-from volserve.net.protocol import loads as strict_loads
+from volserve_proto import validation
+from volserve_proto.errors import RpcError, from_wire
+from volserve_proto.framing import pack_binary, unpack_binary
+from volserve_proto.jsonrpc import dumps, request_message
+from volserve_proto.jsonrpc import loads as strict_loads
 
 from .frames import Frame
 
@@ -52,7 +55,19 @@ class ConnectError(ConnectionError):
 # -- typed results ---------------------------------------------------------------------
 
 @dataclass(frozen=True)
+class Renderer:
+    """An entry of the server's renderer table (``server.hello`` ``capabilities.renderers``)."""
+
+    name: str
+    description: str = ""
+    compositing: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
 class Hello:
+    """``server.hello``: the protocol version and the capabilities, the clients' only source of
+    enumerations and defaults (proto/README.md, server.hello)."""
+
     protocol: str
     server: str
     capabilities: dict[str, Any]
@@ -60,6 +75,62 @@ class Hello:
     @property
     def limits(self) -> dict[str, int]:
         return self.capabilities["limits"]
+
+    @property
+    def renderers(self) -> list[Renderer]:
+        """The renderer table. A server that lists bare names gets each renderer all compositing forms."""
+        out = []
+        for r in self.capabilities.get("renderers", []):
+            if isinstance(r, str):
+                out.append(Renderer(r, "", tuple(self.compositing)))
+            else:
+                out.append(Renderer(str(r["name"]), str(r.get("description", "")),
+                                    tuple(r.get("compositing", self.compositing))))
+        return out
+
+    def renderer(self, name: str) -> Renderer:
+        for r in self.renderers:
+            if r.name == name:
+                return r
+        raise KeyError(f"the server has no renderer {name!r}; it offers {[r.name for r in self.renderers]}")
+
+    @property
+    def compositing(self) -> list[str]:
+        return list(self.capabilities.get("compositing", []))
+
+    @property
+    def colormaps(self) -> list[str]:
+        return list(self.capabilities.get("colormaps", []))
+
+    @property
+    def presets(self) -> list[str]:
+        return list(self.capabilities.get("presets", []))
+
+    @property
+    def synthetic(self) -> list[str]:
+        return list(self.capabilities.get("synthetic", []))
+
+    @property
+    def formats(self) -> list[str]:
+        return list(self.capabilities.get("formats", []))
+
+    @property
+    def light_types(self) -> list[str]:
+        return list(self.capabilities.get("light_types", []))
+
+    @property
+    def light_spaces(self) -> list[str]:
+        return list(self.capabilities.get("light_spaces", []))
+
+    @property
+    def defaults(self) -> dict[str, Any]:
+        """``{render, light, lights, tf}``: what the server fills in for parts a scene leaves out
+        (empty when the server predates ``defaults``)."""
+        return dict(self.capabilities.get("defaults", {}))
+
+    @property
+    def gl_renderer(self) -> str:
+        return str(self.capabilities.get("gl", {}).get("renderer", ""))
 
 
 @dataclass(frozen=True)
@@ -112,6 +183,29 @@ class Preset:
 
 
 @dataclass(frozen=True)
+class TfSample:
+    """``tf.sample``: the TF evaluated at ``n`` data values across ``domain`` (for drawing its curve).
+
+    ``opacity`` is per reference step (one voxel), as the renderer uses it.
+    """
+
+    domain: tuple[float, float]
+    values: np.ndarray        # (n,) data values
+    color: np.ndarray         # (n, 3) linear RGB in [0, 1]
+    opacity: np.ndarray       # (n,)
+
+    @property
+    def n(self) -> int:
+        return len(self.values)
+
+    @classmethod
+    def from_json(cls, d: dict) -> "TfSample":
+        return cls((float(d["domain"][0]), float(d["domain"][1])), np.asarray(d["values"], dtype=np.float64),
+                   np.asarray(d["color"], dtype=np.float32).reshape(-1, 3),
+                   np.asarray(d["opacity"], dtype=np.float32))
+
+
+@dataclass(frozen=True)
 class Scene:
     """A scene as the server holds it (``scene`` is the JSON of scene.get)."""
 
@@ -127,11 +221,19 @@ class Scene:
 
 @dataclass(frozen=True)
 class SceneVersion:
-    """Result of scene.update: frames showing this state carry ``version``."""
+    """Result of scene.update: frames showing this state carry ``version``; ``scene`` holds the
+    changed parts as the server normalised them (defaults filled in, presets expanded)."""
 
     id: str
     version: int
     changed: list[str] = field(default_factory=list)
+    versions: dict[str, Any] = field(default_factory=dict)
+    scene: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_json(cls, d: dict) -> "SceneVersion":
+        return cls(d["id"], int(d["version"]), list(d.get("changed", [])), dict(d.get("versions", {})),
+                   dict(d.get("scene", {})))
 
 
 def _id(obj: Any) -> str:
@@ -167,11 +269,18 @@ class AsyncClient:
         token: sent as ``Authorization: Bearer``.
         validate: check params against the protocol schemas before sending, so a typo
             fails at once with the same :class:`InvalidParams` the server would send.
+            ``None`` (default): wherever :func:`volserve_proto.validation.available` (jsonschema
+            and the schema files present); the thin install leaves the check to the server.
         timeout: seconds to wait for each reply (renders of big stills can be slow).
     """
 
-    def __init__(self, ws: ClientConnection, validate: bool = True, timeout: float = 120.0) -> None:
+    def __init__(self, ws: ClientConnection, validate: bool | None = None, timeout: float = 120.0) -> None:
         self._ws = ws
+        if validate is None:
+            validate = validation.available()
+        elif validate and not validation.available():
+            raise RuntimeError("validate=True needs jsonschema and the protocol's schema files "
+                               "(a source checkout, or VOLSERVE_PROTO_DIR); use validate=None or False")
         self.validate = validate
         self.timeout = timeout
         self._ids = itertools.count(1)
@@ -188,7 +297,7 @@ class AsyncClient:
         self._reader = asyncio.ensure_future(self._read())
 
     @classmethod
-    def connect(cls, url: str, token: str | None = None, *, validate: bool = True, timeout: float = 120.0,
+    def connect(cls, url: str, token: str | None = None, *, validate: bool | None = None, timeout: float = 120.0,
                 open_timeout: float = 10.0) -> _Connect:
         return _Connect(url, token, {"validate": validate, "timeout": timeout, "open_timeout": open_timeout})
 
@@ -281,7 +390,7 @@ class AsyncClient:
     async def _request(self, method: str, params: dict | None = None, timeout: float | None = None) -> tuple[int, Any]:
         params = {} if params is None else params
         if self.validate:
-            validate_params(method, params)
+            validation.validate_params(method, params)
         rid = next(self._ids)
         fut: asyncio.Future = asyncio.get_running_loop().create_future()
         self._pending[rid] = fut
@@ -304,7 +413,7 @@ class AsyncClient:
     async def notify(self, method: str, params: dict) -> None:
         """Send a notification (no id): the server handles it and never answers."""
         if self.validate:
-            validate_params(method, params)
+            validation.validate_params(method, params)
         await self._ws.send(dumps(request_message(None, method, params)))
 
     async def send_raw(self, message: str | bytes, timeout: float = 10.0) -> dict | None:
@@ -388,15 +497,27 @@ class AsyncClient:
         r = await self.call("tf.presets")
         return [Preset(p["name"], p["description"], p["tf"], p.get("render", {})) for p in r["presets"]]
 
+    async def tf_sample(self, tf: dict[str, Any], volume: Volume | str | None = None, n: int | None = None,
+                        domain: Sequence[float] | None = None) -> TfSample:
+        """Sample a TF's colour and opacity over its domain (the volume's value range, ``tf.domain``,
+        ``domain`` or [0, 1]); the server evaluates the basis functions and colormaps, not us."""
+        params: dict[str, Any] = {"tf": tf}
+        if volume is not None:
+            params["volume"] = _id(volume)
+        if n is not None:
+            params["n"] = int(n)
+        if domain is not None:
+            params["domain"] = [float(domain[0]), float(domain[1])]
+        return TfSample.from_json(await self.call("tf.sample", params))
+
     # -- scenes ----------------------------------------------------------------------
     async def create_scene(self, volume: Volume | str, **parts: Any) -> Scene:
-        """parts: camera, tf, lights, render (proto/README.md, Scene JSON)."""
+        """parts: camera, tf, lights, render, preset (proto/README.md, Scene JSON); the server fills in the rest."""
         return Scene.from_json(await self.call("scene.create", {"volume": _id(volume), **parts}))
 
     async def update_scene(self, scene: Scene | str, **parts: Any) -> SceneVersion:
         """Partial update: camera/render merge field by field, tf/lights replace; ``interacting=True`` while dragging."""
-        r = await self.call("scene.update", {"id": _id(scene), **parts})
-        return SceneVersion(r["id"], int(r["version"]), list(r.get("changed", [])))
+        return SceneVersion.from_json(await self.call("scene.update", {"id": _id(scene), **parts}))
 
     async def get_scene(self, scene: Scene | str) -> Scene:
         return Scene.from_json(await self.call("scene.get", {"id": _id(scene)}))
@@ -407,12 +528,12 @@ class AsyncClient:
     # -- frames ----------------------------------------------------------------------
     async def render(self, scene: Scene | str, width: int, height: int, format: str = "raw",
                      quality: int = 90, timeout: float | None = None) -> Frame:
-        """One still. The binary frame arrives before the result; both end up in the Frame."""
-        rid, result = await self._request("render", {"scene": _id(scene), "width": width, "height": height,
+        """One still (``scene.render``). The binary frame arrives before the result; both end up in the Frame."""
+        rid, result = await self._request("scene.render", {"scene": _id(scene), "width": width, "height": height,
                                                      "format": format, "quality": quality}, timeout)
         frame = self._request_frames.pop(rid, None)
         if frame is None:
-            raise RpcError(f"render {rid}: result arrived without its frame")
+            raise RpcError(f"scene.render {rid}: result arrived without its frame")
         return Frame(frame.header, frame.data, result)
 
     async def subscribe(self, scene: Scene | str, width: int, height: int, format: str = "jpeg",
@@ -498,5 +619,5 @@ class Subscription:
         await self.close()
 
 
-__all__ = ["AsyncClient", "ConnectError", "Datasets", "Hello", "Histogram", "Preset", "Scene", "SceneVersion",
-           "Subscription", "Volume", "VolumeInfo"]
+__all__ = ["AsyncClient", "ConnectError", "Datasets", "Hello", "Histogram", "Preset", "Renderer", "Scene",
+           "SceneVersion", "Subscription", "TfSample", "Volume", "VolumeInfo"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,12 +57,17 @@ class Frame:
         return int(self.header.get("dropped", 0))
 
     def array(self) -> np.ndarray:
-        """Pixels as an (H, W, C) float32 array.
+        """Pixels as an (H, W, C) float32 array of the values the frame stores.
 
         ``raw`` frames are little-endian float32 premultiplied linear RGBA, rows top to
-        bottom, returned as is. Encoded frames are decoded with OpenImageIO through
-        ``volserve.render.encode.decode_image`` (stored values: sRGB for JPEG/PNG, linear
-        for EXR), which needs the server package and OpenImageIO installed.
+        bottom, returned as is (numpy only). JPEG and PNG are decoded with Pillow (the
+        ``images`` extra): sRGB values scaled to [0, 1], PNG with its straight alpha, no
+        colour conversion. EXR (linear half floats) needs OpenImageIO, i.e. the server
+        package's decoder; a thin client asks for ``raw`` instead.
+
+        Raises:
+            RuntimeError: the decoder this format needs is not installed.
+            ValueError: the payload does not match the header.
         """
         if self.format == "raw":
             c = int(self.header.get("channels", 4))
@@ -69,14 +75,52 @@ class Frame:
             if len(self.data) != expected:
                 raise ValueError(f"raw frame {self.width}x{self.height}x{c} needs {expected} bytes, got {len(self.data)}")
             return np.frombuffer(self.data, dtype="<f4").reshape(self.height, self.width, c).astype(np.float32)
-        try:
-            from volserve.render.encode import decode_image
-        except ImportError as e:  # the client can be installed without the server's imaging stack
-            raise RuntimeError(f"decoding {self.format} frames needs volserve.render.encode and OpenImageIO: {e}") from e
-        return decode_image(self.data)
+        if self.format in ("jpeg", "png"):
+            return decode_image(self.data)
+        if self.format == "exr":
+            try:
+                from volserve.render.encode import decode_image as decode_exr
+            except ImportError as e:
+                raise RuntimeError(f"decoding exr frames needs OpenImageIO and the volserve server package ({e}); "
+                                   "ask for format='raw' for exact float pixels") from None
+            return decode_exr(self.data)
+        raise ValueError(f"unknown frame format {self.format!r}")
 
     def save(self, path: str | Path) -> Path:
         """Write the payload as received (``.jpg``/``.png``/``.exr``; ``raw`` bytes as they are)."""
         p = Path(path)
         p.write_bytes(self.data)
         return p
+
+
+def decode_image(data: bytes) -> np.ndarray:
+    """Decode JPEG or PNG bytes with Pillow to (H, W, C) float32 stored values in [0, 1].
+
+    C is what the file holds: 3 for JPEG, 4 for RGBA PNG (straight alpha), 1 or 2 for grey.
+
+    Raises:
+        RuntimeError: Pillow is not installed (``pip install 'volserve-client[images]'``).
+        ValueError: the bytes are no image Pillow can read.
+    """
+    try:
+        from PIL import Image, UnidentifiedImageError
+    except ImportError:
+        raise RuntimeError("decoding JPEG/PNG frames needs Pillow: pip install 'volserve-client[images]' "
+                           "(or ask for format='raw', which needs numpy only)") from None
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            if im.mode == "P":     # palette: expand, keeping transparency
+                im = im.convert("RGBA" if "transparency" in im.info else "RGB")
+            elif im.mode in ("I;16", "I;16B", "I;16L"):
+                im = im.convert("I")
+            pixels = np.asarray(im)
+            bits = 16 if im.mode == "I" else 8
+    except (UnidentifiedImageError, OSError) as e:
+        raise ValueError(f"not a readable JPEG/PNG image ({len(data)} bytes): {e}") from None
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    if pixels.dtype == np.bool_:
+        return pixels.astype(np.float32)
+    if pixels.dtype.kind in "ui":
+        return (pixels.astype(np.float32) / np.float32(2 ** bits - 1))
+    return pixels.astype(np.float32)

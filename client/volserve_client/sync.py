@@ -17,7 +17,7 @@ from typing import Any, Coroutine, Iterator, Sequence, TypeVar
 
 import numpy as np
 
-from .client import (AsyncClient, Datasets, Hello, Preset, Scene, SceneVersion, Subscription, Volume,
+from .client import (AsyncClient, Datasets, Hello, Preset, Scene, SceneVersion, Subscription, TfSample, Volume,
                      VolumeInfo)
 from .frames import Frame
 
@@ -27,7 +27,8 @@ T = TypeVar("T")
 class Client:
     """A blocking connection; the methods mirror :class:`AsyncClient` one for one."""
 
-    def __init__(self, url: str, token: str | None = None, *, validate: bool = True, timeout: float = 120.0) -> None:
+    def __init__(self, url: str, token: str | None = None, *, validate: bool | None = None,
+                 timeout: float = 120.0) -> None:
         self.timeout = timeout
         self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self._loop.run_forever, name="volserve-client", daemon=True)
@@ -94,6 +95,10 @@ class Client:
     def tf_presets(self) -> list[Preset]:
         return self._run(self._client.tf_presets())
 
+    def tf_sample(self, tf: dict[str, Any], volume: Volume | str | None = None, n: int | None = None,
+                  domain: Sequence[float] | None = None) -> TfSample:
+        return self._run(self._client.tf_sample(tf, volume, n, domain))
+
     def create_scene(self, volume: Volume | str, **parts: Any) -> Scene:
         return self._run(self._client.create_scene(volume, **parts))
 
@@ -114,6 +119,10 @@ class Client:
                   quality: int | None = None, auto_ack: bool = True) -> "SyncSubscription":
         sub = self._run(self._client.subscribe(scene, width, height, format, quality, auto_ack))
         return SyncSubscription(self, sub)
+
+    def ack(self, subscription: "SyncSubscription | str", seq: int, wait: bool = False) -> None:
+        sid = subscription if isinstance(subscription, str) else subscription.id
+        self._run(self._client.ack(sid, seq, wait))
 
     def unsubscribe(self, subscription: "SyncSubscription | str") -> None:
         sid = subscription if isinstance(subscription, str) else subscription.id
