@@ -20,6 +20,9 @@ follows (the "refine when the user stops dragging" behaviour of ParaView's LOD).
 
 Nothing here awaits the network: delivery callbacks only enqueue, so one slow client
 can never stall the loop that feeds everyone's frames.
+
+Time comes from a :class:`Clock` (default: the event loop's), so tests drive the still
+timer and the interaction interval with a fake clock instead of sleeping.
 """
 
 from __future__ import annotations
@@ -33,6 +36,27 @@ from typing import Any, Awaitable, Callable, Protocol
 log = logging.getLogger("volserve.net.scheduler")
 
 RenderFn = Callable[[dict], Awaitable[tuple[dict, bytes]]]
+
+
+class Timer(Protocol):
+    def cancel(self) -> None: ...
+
+
+class Clock(Protocol):
+    """Monotonic seconds and one-shot timers (the callback runs in the event loop's thread)."""
+
+    def now(self) -> float: ...
+    def call_later(self, delay: float, callback: Callable[[], None]) -> Timer: ...
+
+
+class LoopClock:
+    """The running event loop's monotonic clock: the product's :class:`Clock`."""
+
+    def now(self) -> float:
+        return asyncio.get_running_loop().time()
+
+    def call_later(self, delay: float, callback: Callable[[], None]) -> Timer:
+        return asyncio.get_running_loop().call_later(delay, callback)
 
 
 @dataclass
@@ -52,10 +76,16 @@ class Lane(Protocol):
 
 
 class FrameScheduler:
-    """Feeds one worker with jobs taken round-robin over sessions, then over each session's lanes."""
+    """Feeds one worker with jobs taken round-robin over sessions, then over each session's lanes.
 
-    def __init__(self, render: RenderFn) -> None:
+    Args:
+        render: the worker's ``render(request) -> (header, payload)``.
+        clock: time for the lanes' timers (default :class:`LoopClock`).
+    """
+
+    def __init__(self, render: RenderFn, clock: Clock | None = None) -> None:
         self._render = render
+        self.clock: Clock = clock or LoopClock()
         self._sessions: OrderedDict[str, list[Lane]] = OrderedDict()
         self._wake = asyncio.Event()
         self._task: asyncio.Task | None = None
@@ -65,7 +95,12 @@ class FrameScheduler:
 
     # -- lanes --------------------------------------------------------------------
     def add_lane(self, lane: Lane) -> None:
-        self._sessions.setdefault(lane.session_id, []).append(lane)
+        if lane.session_id not in self._sessions:
+            # A session never served yet goes before those served: it waits for at most the
+            # job now rendering, not for one more job of everyone already in the rotation.
+            self._sessions[lane.session_id] = []
+            self._sessions.move_to_end(lane.session_id, last=False)
+        self._sessions[lane.session_id].append(lane)
         self.wake()
 
     def remove_lane(self, lane: Lane) -> None:
@@ -205,7 +240,7 @@ class FrameStream:
         self.dropped = 0             # pending states superseded before they were rendered
         self.delivered = 0
         self.closed = False
-        self._still_timer: asyncio.TimerHandle | None = None
+        self._still_timer: Timer | None = None
         self._last_quality_interactive = False
         self._rendering_interactive = False
         # The still is due but an interactive frame is still queued or rendering: show that
@@ -301,8 +336,7 @@ class FrameStream:
     # -- adaptive quality --------------------------------------------------------------
     def _arm_still_timer(self) -> None:
         self._cancel_still_timer()
-        loop = asyncio.get_running_loop()
-        self._still_timer = loop.call_later(self.still_delay, self._still_due)
+        self._still_timer = self._scheduler.clock.call_later(self.still_delay, self._still_due)
 
     def _cancel_still_timer(self) -> None:
         if self._still_timer is not None:

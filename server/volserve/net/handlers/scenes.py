@@ -11,7 +11,6 @@ from __future__ import annotations
 import asyncio
 import copy
 import re
-import time
 from contextlib import contextmanager
 from typing import Any, Iterator
 
@@ -68,7 +67,7 @@ async def scene_update(session: Session, params: dict) -> dict:
     with scene_errors():
         changed_set = held.scene.update(_parts(params))  # atomic: a bad update changes nothing
     changed = [p for p in PARTS if p in changed_set]
-    now = time.monotonic()
+    now = session.services.scheduler.clock.now()
     if "interacting" in params:
         held.interacting = bool(params["interacting"])
     # Camera edits arriving faster than interactive_interval are a drag even when the
