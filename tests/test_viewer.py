@@ -227,6 +227,17 @@ def test_viewer_frames_drag_preset_screenshot(app, artifacts_dir: Path) -> None:
     app.photo.write(str(out / "desktop.png"), format="png")
     grab_window(app.root, out / "window.png")
 
+    # 3b. every renderer server.hello lists is offered; switching to another one changes the frame
+    names = [r.name for r in app.hello.renderers]
+    assert list(app.renderer_box.cget("values")) == names and app.renderer_var.get() in names
+    for other in [n for n in names if n != app.renderer_var.get()]:
+        app.renderer_box.set(other)
+        app.renderer_box.event_generate("<<ComboboxSelected>>")
+        assert pump(app, 20, lambda: settled(app)), f"no still frame from {other}: {app.message_var.get()!r}"
+        assert app.message_var.get() == "", app.message_var.get()
+        assert app.compositing_var.get() in app.hello.renderer(other).compositing
+        assert np.abs(pixels(app.photo).astype(int) - mip.astype(int)).max() > 0, f"{other} drew the same frame"
+
     # 4. "s": a PNG still at twice the canvas size
     app.root.focus_force()
     app.root.event_generate("<KeyPress-s>")
@@ -271,3 +282,33 @@ def test_png_frames_are_composited_over_the_background() -> None:
     assert ppm.startswith(header)
     px = np.frombuffer(ppm[len(header):], np.uint8).reshape(8, 12, 3)
     assert (px[:, :4] == BACKGROUND).all() and (px[:, 8:] == 255).all()
+
+
+def test_panel_choices_and_defaults_come_from_hello(display: str) -> None:
+    """Renderers, their compositing forms and the default render options are server.hello's, not the viewer's."""
+    from volserve_client import Datasets, Hello
+    from volserve_client.viewer import ViewerApp
+
+    root = tkinter.Tk()
+    app = ViewerApp("ws://127.0.0.1:9/ws", size=(64, 48), root=root)   # nothing listens: no connection
+    pushed: list[dict] = []
+    app.link.push = pushed.append                                        # type: ignore[method-assign]
+    try:
+        hello = Hello("1.0", "test", {
+            "renderers": [{"name": "raycast", "description": "ray casting", "compositing": ["extinction", "mip"]},
+                          {"name": "slicing", "description": "3D texture slicing", "compositing": ["alpha"]}],
+            "compositing": ["extinction", "mip", "alpha"], "limits": {},
+            "defaults": {"render": {"renderer": "raycast", "compositing": "mip", "step": 0.75, "shading": True}}})
+        app._handle(("connected", hello, Datasets([], []), []))
+        assert list(app.renderer_box.cget("values")) == ["raycast", "slicing"]
+        assert list(app.compositing_box.cget("values")) == ["extinction", "mip"]
+        assert (app.renderer_var.get(), app.compositing_var.get()) == ("raycast", "mip")
+        assert app.step_var.get() == 0.75 and app.shading_var.get() is True
+        assert pushed == []                                              # showing defaults sends nothing
+        app.set_renderer("slicing")                                      # mip is not a slicing form: alpha
+        assert pushed == [{"render": {"renderer": "slicing", "compositing": "alpha"}}]
+        assert list(app.compositing_box.cget("values")) == ["alpha"] and app.compositing_var.get() == "alpha"
+        app.set_renderer("slicing")                                      # no change, no update
+        assert len(pushed) == 1
+    finally:
+        app.close()

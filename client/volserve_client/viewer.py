@@ -8,6 +8,10 @@ hands them, with every other result and error, to Tk through a :class:`queue.Que
 that :class:`ViewerApp` polls with ``after()``. The Tk main loop never waits on the
 network. Left-drag orbits (the turntable of ``client/web/js/camera.js``), right-drag
 pans, the wheel zooms; ``s`` saves a PNG screenshot at twice the canvas size.
+
+Thin by design: the renderers, the compositing forms each supports, the presets and the
+default render options come from ``server.hello`` (and ``tf.presets``); the panel shows the
+scene as the server normalised it. Nothing here knows a default of its own.
 """
 
 from __future__ import annotations
@@ -28,14 +32,13 @@ from typing import Any, Coroutine
 
 import numpy as np
 
-from .client import AsyncClient, Preset, Subscription
+from .client import AsyncClient, Hello, Preset, SceneVersion, Subscription
 from .frames import Frame
 
 #: The canvas colour; frames with alpha (PNG) are composited over it.
 BACKGROUND = (16, 16, 20)
-COMPOSITING = ("extinction", "alpha", "mip", "minip", "average")
-#: What the server uses for the render options the panel shows when a scene does not set them.
-DEFAULT_RENDER = {"compositing": "extinction", "step": 0.5, "shading": False}
+#: The render options the side panel edits (their choices and defaults come from server.hello).
+PANEL_RENDER = ("renderer", "compositing", "step", "shading")
 POLL_MS = 15
 RESIZE_DEBOUNCE_MS = 250
 Size = tuple[int, int]
@@ -149,7 +152,7 @@ def _resize(img: np.ndarray, width: int, height: int) -> np.ndarray:
 
 
 def frame_to_ppm(frame: Frame, size: Size | None = None, background: tuple[int, int, int] = BACKGROUND) -> bytes:
-    """Decode a JPEG/PNG frame (OpenImageIO, float values), composite it over ``background``,
+    """Decode a JPEG/PNG frame (:meth:`Frame.array`: Pillow), composite it over ``background``,
     scale it to ``size`` and return binary PPM bytes for ``tk.PhotoImage(data=..., format='PPM')``."""
     px = frame.array()
     if px.shape[2] in (1, 2):                       # grey (+ alpha)
@@ -199,8 +202,8 @@ class Link:
     """The connection, on an asyncio loop in a daemon thread; reports go to ``events``.
 
     Events are tuples: ``("connected", hello, datasets, presets)``, ``("opened", key, info,
-    scene, preset)``, ``("frame", ppm, header, latency_ms)``, ``("gl", text)``,
-    ``("saved", path, frame)``, ``("error", text)``.
+    scene, preset)``, ``("updated", scene_version, more_pending)``, ``("frame", ppm, header,
+    latency_ms)``, ``("gl", text)``, ``("saved", path, frame)``, ``("error", text)``.
     """
 
     def __init__(self, url: str, token: str | None, events: queue.Queue, fmt: str = "jpeg") -> None:
@@ -286,7 +289,7 @@ class Link:
             vol = await self.client.open_volume(**parse_dataset(key))
             self._volume_id = vol.id
             preset = domain_preset(self.presets, vol.info.value_range)
-            parts = {"tf": {"preset": preset.name}, "render": dict(preset.render)} if preset else {}
+            parts = {"preset": preset.name} if preset else {}   # the server expands its TF and render options
             scene = await self.client.create_scene(vol, **parts)
             self.scene_id = scene.id
             self.version = scene.version or 0
@@ -362,6 +365,9 @@ class Link:
         if p is None:
             self._pending = patch
         else:
+            if "preset" in patch:   # a preset replaces the TF and its render options: older edits of them are moot
+                p.pop("tf", None)
+                p.pop("render", None)
             for k, v in patch.items():
                 p[k] = {**p[k], **v} if k == "render" and k in p else v
         if self._updater is None or self._updater.done():
@@ -377,6 +383,8 @@ class Link:
                 r = await self.client.update_scene(self.scene_id, **patch)
                 self._probes.append((r.version, t0))
                 self.version = max(self.version, r.version)
+                if gen == self._gen and r.scene:
+                    self.events.put(("updated", r, self._pending is not None))
             except Exception as e:  # noqa: BLE001
                 if gen == self._gen:
                     self.events.put(("error", f"scene.update: {describe_error(e)}"))
@@ -413,7 +421,9 @@ class ViewerApp:
         self.events: queue.Queue = queue.Queue()
         self.link = Link(url, token, self.events, fmt)
         self.camera = OrbitCamera()
-        self.render: dict[str, Any] = dict(DEFAULT_RENDER)
+        #: the panel's render options: server.hello's defaults, then the scene as the server normalised it
+        self.render: dict[str, Any] = {}
+        self.hello: Hello | None = None
         self.presets: dict[str, Preset] = {}
         self.photo: tk.PhotoImage | None = None
         self.frames_shown = 0
@@ -444,8 +454,8 @@ class ViewerApp:
         side = ttk.Frame(r, padding=8)
         side.grid(row=0, column=1, sticky="ns")
         self.dataset_var, self.preset_var = tk.StringVar(), tk.StringVar()
-        self.compositing_var = tk.StringVar(value="extinction")
-        self.step_var, self.shading_var = tk.DoubleVar(value=0.5), tk.BooleanVar(value=False)
+        self.renderer_var, self.compositing_var = tk.StringVar(), tk.StringVar()
+        self.step_var, self.shading_var = tk.DoubleVar(), tk.BooleanVar()
         ttk.Label(side, text="Dataset").pack(anchor="w")
         self.dataset_box = ttk.Combobox(side, textvariable=self.dataset_var, state="readonly", width=26)
         self.dataset_box.pack(fill="x", pady=(0, 8))
@@ -454,9 +464,12 @@ class ViewerApp:
         self.preset_box = ttk.Combobox(side, textvariable=self.preset_var, state="readonly", width=26)
         self.preset_box.pack(fill="x", pady=(0, 8))
         self.preset_box.bind("<<ComboboxSelected>>", lambda e: self.apply_preset(self.preset_var.get()))
+        ttk.Label(side, text="Renderer").pack(anchor="w")
+        self.renderer_box = ttk.Combobox(side, textvariable=self.renderer_var, state="readonly", width=26)
+        self.renderer_box.pack(fill="x", pady=(0, 8))
+        self.renderer_box.bind("<<ComboboxSelected>>", lambda e: self.set_renderer(self.renderer_var.get()))
         ttk.Label(side, text="Compositing").pack(anchor="w")
-        self.compositing_box = ttk.Combobox(side, textvariable=self.compositing_var, values=COMPOSITING,
-                                            state="readonly", width=26)
+        self.compositing_box = ttk.Combobox(side, textvariable=self.compositing_var, state="readonly", width=26)
         self.compositing_box.pack(fill="x", pady=(0, 8))
         self.compositing_box.bind("<<ComboboxSelected>>", lambda e: self._set_render(compositing=self.compositing_var.get()))
         ttk.Label(side, text="Step (voxels)").pack(anchor="w")
@@ -524,11 +537,12 @@ class ViewerApp:
         if kind == "connected":
             hello, datasets, presets = ev[1:]
             self.connected = True
-            self.gl = hello.capabilities.get("gl", {}).get("renderer", "")
+            self.hello = hello
+            self.gl = hello.gl_renderer
             self.presets = {p.name: p for p in presets}
             self.preset_box.configure(values=list(self.presets))
-            comp = hello.capabilities.get("compositing") or COMPOSITING
-            self.compositing_box.configure(values=list(comp))
+            self.renderer_box.configure(values=[r.name for r in hello.renderers])
+            self._adopt_render(hello.defaults.get("render") or {})
             keys = [d["path"] for d in datasets.datasets] + [f"synthetic:{s['kind']}" for s in datasets.synthetic]
             self.dataset_box.configure(values=keys)
             key = self.dataset or (keys[0] if keys else None)
@@ -542,8 +556,13 @@ class ViewerApp:
             self.dataset_var.set(key)
             self.preset_var.set(preset)
             self.camera = OrbitCamera.from_json(scene.get("camera"))
-            self._adopt_render({**DEFAULT_RENDER, **(scene.get("render") or {})})
+            self._adopt_render(scene.get("render") or {})
             self.root.title(f"volserve — {info.name} {'×'.join(map(str, info.dims))} {info.dtype}")
+        elif kind == "updated":
+            result, more_pending = ev[1:]
+            # The server's normalised render options (a preset's, say) win, unless newer edits are on their way.
+            if "render" in result.scene and not more_pending:
+                self._adopt_render(result.scene["render"])
         elif kind == "gl":
             self.gl = ev[1]
         elif kind == "saved":
@@ -586,11 +605,25 @@ class ViewerApp:
         self.dataset_var.set(key)
         self.link.open(key, self.canvas_size())
 
+    def compositing_forms(self, renderer: str | None = None) -> list[str]:
+        """The compositing forms ``renderer`` (default: the current one) supports, from server.hello."""
+        if self.hello is None:
+            return []
+        name = renderer or self.render.get("renderer")
+        for r in self.hello.renderers:
+            if r.name == name:
+                return list(r.compositing)
+        return self.hello.compositing
+
     def _adopt_render(self, render: dict[str, Any]) -> None:
-        self.render.update({k: render[k] for k in ("compositing", "step", "shading") if k in render})
-        self.compositing_var.set(self.render["compositing"])
-        self.step_var.set(float(self.render["step"]))
-        self.shading_var.set(bool(self.render["shading"]))
+        """Show render options the server sent (hello's defaults, a normalised scene); sends nothing."""
+        self.render.update({k: render[k] for k in PANEL_RENDER if k in render})
+        self.renderer_var.set(self.render.get("renderer", ""))
+        self.compositing_box.configure(values=self.compositing_forms())
+        self.compositing_var.set(self.render.get("compositing", ""))
+        if "step" in self.render:
+            self.step_var.set(float(self.render["step"]))
+        self.shading_var.set(bool(self.render.get("shading", False)))
 
     def _set_render(self, **changes: Any) -> None:
         changes = {k: v for k, v in changes.items() if self.render.get(k) != v}
@@ -598,14 +631,25 @@ class ViewerApp:
             self.render.update(changes)
             self.link.push({"render": changes})
 
+    def set_renderer(self, name: str) -> None:
+        """Switch renderer; keep the compositing form if the new one supports it, else take its first."""
+        forms = self.compositing_forms(name)
+        changes: dict[str, Any] = {"renderer": name}
+        if forms and self.render.get("compositing") not in forms:
+            changes["compositing"] = forms[0]
+            self.compositing_var.set(forms[0])
+        self.renderer_var.set(name)
+        self.compositing_box.configure(values=forms)
+        self._set_render(**changes)
+
     def apply_preset(self, name: str) -> None:
-        """Switch to a preset: its TF and the render options it carries."""
+        """Switch to a preset: the server expands its TF and the render options it carries."""
         preset = self.presets.get(name)
         if preset is None:
             return
         self.preset_var.set(name)
-        self._adopt_render(preset.render)
-        self.link.push({"tf": {"preset": name}, "render": dict(preset.render)})
+        self._adopt_render(preset.render)   # at once; the update's normalised result confirms it
+        self.link.push({"preset": name})
 
     def screenshot(self) -> None:
         """Render a still at twice the canvas size and save it as PNG in ``shots_dir``."""
