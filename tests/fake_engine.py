@@ -137,3 +137,73 @@ class InlineBackend:
     async def stats(self) -> dict:
         await asyncio.sleep(0)
         return self.engine.stats()
+
+
+# -- engines for the supervisor tests (tests/test_supervisor.py) -----------------------------
+
+from volserve.proc import with_request  # noqa: E402
+
+
+class JobEngine:
+    """Ops that behave like a long job, a crash, a hang: what a supervisor must survive."""
+
+    def __init__(self, concurrency: int | dict = 1, op_lanes: dict | None = None) -> None:
+        self.concurrency = concurrency
+        self.op_lanes = dict(op_lanes or {})
+
+    def info(self) -> dict:
+        return {"engine": "jobs", "pid": os.getpid()}
+
+    def echo(self, value):
+        return value
+
+    def pid(self) -> int:
+        return os.getpid()
+
+    def sleep(self, seconds: float, value=None):
+        time.sleep(seconds)
+        return value if value is not None else seconds
+
+    @with_request
+    def count(self, n: int, step_s: float, *, request) -> int:
+        """A long job: one progress event per step, the cancel flag checked between steps."""
+        for i in range(n):
+            request.check_cancelled()
+            time.sleep(step_s)
+            request.progress(i + 1, n)
+        request.log(f"counted to {n}")
+        return n
+
+    def crash(self, code: int = 3) -> None:
+        os._exit(code)
+
+    def crash_once(self, marker: str):
+        """Crash the first time (no marker file yet), answer the second."""
+        if not os.path.exists(marker):
+            open(marker, "w").close()
+            os._exit(4)
+        return "survived"
+
+    def hang(self) -> None:
+        time.sleep(1e9)
+
+    def frame(self, n: int) -> tuple[dict, bytes]:
+        return {"n": n}, bytes(range(256)) * n
+
+    def refuse(self) -> None:
+        raise SceneRefused("refused on purpose", "/x")
+
+    def bug(self) -> None:
+        raise KeyError("a bug")
+
+
+class FlakyStartEngine(JobEngine):
+    """Fails to build ``fail_times`` times (counted in files under ``marker_dir``), then works."""
+
+    def __init__(self, marker_dir: str, fail_times: int) -> None:
+        super().__init__()
+        n = len(os.listdir(marker_dir))
+        with open(os.path.join(marker_dir, f"start-{n:03d}"), "w") as fh:
+            fh.write(repr(time.time()))
+        if n < fail_times:
+            raise RuntimeError(f"flaky start {n + 1} of {fail_times}")
