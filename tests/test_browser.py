@@ -309,7 +309,7 @@ def test_client_modules(server, page):
     out = page.evaluate(
         """async () => {
             const cam = await import('./js/camera.js');
-            const st = await import('./js/state.js');
+            const st = {...(await import('./js/updates.js')), ...(await import('./js/urlstate.js'))};
             const r = {};
             // Orbit keeps the distance to the target; fromJSON(toJSON) is the identity.
             const c = new cam.OrbitCamera().frame([63, 63, 63]);

@@ -1,24 +1,5 @@
-// Shareable view state in the URL hash (base64url JSON), and the update
-// scheduler that keeps at most one scene.update in flight.
-
-/** base64url (RFC 4648 §5, no padding) of the UTF-8 JSON of `obj`. */
-export function encodeHashState(obj) {
-  const bytes = new TextEncoder().encode(JSON.stringify(obj));
-  let bin = '';
-  for (const b of bytes) bin += String.fromCharCode(b);
-  return btoa(bin).replace(/\+/g, '-').replace(/\//g, '_').replace(/=+$/, '');
-}
-
-/** Inverse of encodeHashState; throws on anything that is not base64url JSON of an object. */
-export function decodeHashState(text) {
-  const s = text.replace(/^#/, '').replace(/^state=/, '');
-  const b64 = s.replace(/-/g, '+').replace(/_/g, '/') + '==='.slice((s.length + 3) % 4);
-  const bin = atob(b64);
-  const bytes = Uint8Array.from(bin, (ch) => ch.charCodeAt(0));
-  const obj = JSON.parse(new TextDecoder('utf-8', { fatal: true }).decode(bytes));
-  if (obj === null || typeof obj !== 'object' || Array.isArray(obj)) throw new Error('view state must be a JSON object');
-  return obj;
-}
+// Scene edits on their way to the server: the scheduler that coalesces them and keeps at
+// most one scene.update in flight, and the merge rule for partial render patches.
 
 const isObject = (v) => v !== null && typeof v === 'object' && !Array.isArray(v);
 
@@ -32,8 +13,7 @@ export function mergeRender(a, b) {
 /**
  * Coalesces scene edits: patches pushed between animation frames merge (latest
  * wins per key; `render` per field, see mergeRender), and a new scene.update goes
- * out only when the previous one was answered. `send(patch)` returns a promise;
- * `onSent(patch, promise)` observes.
+ * out only when the previous one was answered. `send(patch)` returns a promise.
  */
 export class UpdateScheduler {
   constructor(send, { raf = (f) => requestAnimationFrame(f) } = {}) {
@@ -46,7 +26,13 @@ export class UpdateScheduler {
   }
 
   push(patch) {
-    const prev = this.pending || {};
+    let prev = this.pending || {};
+    // A preset chosen after an edit replaces the edited TF and render options: in one
+    // scene.update an explicit tf/render would win over the preset's (contract), so drop them.
+    if (patch.preset !== undefined) {
+      const { tf, render, ...rest } = prev;
+      prev = rest;
+    }
     const next = { ...prev, ...patch };
     // The server merges `render` field by field, so partial render patches merge here too
     // (a crop edit must not drop a step change still waiting to go out).
@@ -63,6 +49,9 @@ export class UpdateScheduler {
   }
 
   get idle() { return !this.pending && !this.inFlight; }
+
+  /** True when an edit of scene part `part` waits to go out (its answer would be stale). */
+  waiting(part) { return Boolean(this.pending && this.pending[part] !== undefined); }
 
   _schedule() {
     if (this.scheduled || this.inFlight || !this.pending) return;
