@@ -2,7 +2,7 @@
 #version 430 core
 // @defines: COMPOSITING_EXTINCTION COMPOSITING_ALPHA COMPOSITING_MIP COMPOSITING_MINIP COMPOSITING_AVERAGE SHADING GRADIENT_PRECOMPUTED SKIP_EMPTY N_CLIP_PLANES FLOOR
 //
-// Contract (render/raycast.py sets these): the volume texture holds s in [0,1] (or raw floats);
+// Contract (render/renderers/raycast.py sets these): the volume texture holds s in [0,1] (or raw floats);
 // LUT coordinate = s * u_lut_scale + u_lut_offset; the LUT stores (r, g, b, tau*D0), i.e. the
 // extinction over one reference step D0 derived from the TF opacity, tau = -ln(1 - alpha)/D0.
 // World space is the volume's physical space centred on the volume; tc = p * u_inv_extent + 0.5.
@@ -154,7 +154,7 @@ void main() {
         if (tau_len > 0.0) {
             vec3 rgb = c.rgb;
 #ifdef SHADING
-            rgb = shade(rgb, tc, d);
+            rgb = shade(rgb, p, tc, d);
 #endif
 #ifdef COMPOSITING_EXTINCTION
             // Segment of constant tau and C: emission (1 - e^{-tau dt}) C, seen through e^{-depth}.

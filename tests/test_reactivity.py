@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from volserve.render.camera import framing_camera
-from volserve.render.plan import make_plan
+from volserve.render.plan import VolumeMeta, make_plan
 from volserve.render.renderer import Renderer
 from volserve.render.scene import Scene
 from volserve.volume.synthetic import make_synthetic
@@ -59,22 +61,26 @@ def test_edits_rebuild_only_what_they_invalidate():
 def test_plan_requires_only_what_the_scene_uses():
     vol = make_synthetic({"kind": "sphere", "size": 16})
     sc = Scene.from_json({"render": {"compositing": "mip"}}, default_camera=framing_camera(vol.extent))
-    p = make_plan(sc, 64, 64)
-    assert p.resources == {"volume_texture", "tf_lut"}
+    meta = VolumeMeta.of(vol)
+    p = make_plan(sc, meta, 64, 64)
+    # tf_table: the host table the LUT is made from, now a node of its own.
+    assert p.kinds == {"volume_texture", "tf_table", "tf_lut"}
     assert ("COMPOSITING_MIP", True) in p.passes[0].defines
     sc.update({"render": {"compositing": "extinction", "shading": True}})
     from volserve.render.plan import GRADIENT_AUTO_MAX_VOXELS
-    big = make_plan(sc, 64, 64, voxels=GRADIENT_AUTO_MAX_VOXELS + 1)
-    assert big.resources == {"volume_texture", "tf_lut", "minmax_bricks", "empty_space_map"}
+    big_meta = replace(meta, dims=(512, 256, 257))  # planners see only the description
+    assert big_meta.voxels > GRADIENT_AUTO_MAX_VOXELS
+    big = make_plan(sc, big_meta, 64, 64)
+    assert big.kinds == {"volume_texture", "tf_table", "tf_lut", "minmax_bricks", "empty_space_map"}
     assert dict(big.passes[0].defines).get("SHADING") is True
     assert "GRADIENT_PRECOMPUTED" not in dict(big.passes[0].defines)
-    p = make_plan(sc, 64, 64, voxels=16 ** 3)
-    assert p.resources == big.resources | {"gradient_field"}
+    p = make_plan(sc, meta, 64, 64)
+    assert p.kinds == big.kinds | {"gradient_field"}
     assert dict(p.passes[0].defines).get("GRADIENT_PRECOMPUTED") is True
     sc.update({"render": {"interactive": {"scale": 0.25, "step": 3.0}}})
-    pi = make_plan(sc, 64, 64, interactive=True)
+    pi = make_plan(sc, meta, 64, 64, interactive=True)
     assert (pi.width, pi.height, pi.step) == (16, 16, 3.0)
-    assert make_plan(sc, 64, 64, floor=True).resources == {"volume_texture"}
+    assert make_plan(sc, meta, 64, 64, floor=True).kinds == {"volume_texture"}
 
 
 def test_scene_json_round_trip_and_bad_update_is_atomic():

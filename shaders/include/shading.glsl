@@ -1,11 +1,25 @@
-// Blinn–Phong shading with central-difference gradients (thesis Eq. 2.30), headlight by default.
+// Blinn–Phong summed over the scene's lights, with central-difference gradients (thesis Eq. 2.30).
+// @defines: N_LIGHTS
+//
+// C·(k_a + k_d Σ_l I_l c_l |n·L_l|) + k_s Σ_l I_l c_l |n·H_l|^shininess, two-sided (volume
+// gradients have no inside/outside convention). Lights arrive in world space
+// (render/lighting.py): w = 0 gives the unit vector towards a directional light, w = 1 a
+// point light's position, for which L = normalize(p_light - p) with no distance falloff.
+// The light count is a compile-time define, so a scene pays only for the lights it has.
 
-uniform vec3 u_light_dir;      // unit vector towards the light (world)
+#ifndef N_LIGHTS
+#define N_LIGHTS 0
+#endif
+
 uniform vec4 u_material;       // ambient, diffuse, specular, shininess
 uniform vec3 u_texel;          // one voxel in texture coordinates, per axis
 uniform vec3 u_inv_2spacing;   // 1 / (2 * spacing): central differences in physical units
 #ifdef GRADIENT_PRECOMPUTED
 uniform sampler3D u_grad;      // GradientField resource (data units per physical length)
+#endif
+#if N_LIGHTS > 0
+uniform vec4 u_light_vec[N_LIGHTS];    // world: towards the light (w = 0) or its position (w = 1)
+uniform vec3 u_light_color[N_LIGHTS];  // colour x intensity
 #endif
 
 vec3 gradient_at(vec3 tc) {
@@ -20,14 +34,23 @@ vec3 gradient_at(vec3 tc) {
 #endif
 }
 
-// Two-sided Blinn–Phong: volume gradients have no inside/outside convention.
-vec3 shade(vec3 color, vec3 tc, vec3 view_dir) {
+// color: classified colour at world point p (texture coordinate tc), seen along view_dir.
+vec3 shade(vec3 color, vec3 p, vec3 tc, vec3 view_dir) {
     vec3 g = gradient_at(tc);
     float len = length(g);
     if (len < 1e-8) return color;  // homogeneous region: no surface to light
     vec3 n = -g / len;
-    vec3 h = normalize(u_light_dir - view_dir);
-    float diff = abs(dot(n, u_light_dir));
-    float spec = pow(abs(dot(n, h)), u_material.w);
-    return color * (u_material.x + u_material.y * diff) + vec3(u_material.z * spec);
+    vec3 diff = vec3(0.0), spec = vec3(0.0);
+#if N_LIGHTS > 0
+    for (int i = 0; i < N_LIGHTS; ++i) {
+        vec4 lv = u_light_vec[i];
+        vec3 L = lv.w > 0.5 ? normalize(lv.xyz - p) : lv.xyz;
+        vec3 h = L - view_dir;
+        float hl = length(h);
+        diff += u_light_color[i] * abs(dot(n, L));
+        // A light straight behind the volume (L = view_dir) has no half vector: no highlight.
+        if (hl > 1e-6) spec += u_light_color[i] * pow(abs(dot(n, h)) / hl, u_material.w);
+    }
+#endif
+    return color * (u_material.x + u_material.y * diff) + u_material.z * spec;
 }

@@ -1,9 +1,9 @@
 """The render worker's engine: protocol-level render requests → encoded frames.
 
 Lives in the worker process that owns the GL context. The gateway sends the full scene
-state with every request (so a restarted worker needs nothing else); the engine keeps one
-:class:`Scene` per scene id and applies only the parts whose gateway version moved, so
-the resource cache sees the same versions and rebuilds only what an edit invalidates.
+state with every request (so a restarted worker needs nothing else); the engine rebuilds
+the :class:`Scene` from it with the gateway's versions and keeps no copy, so those
+versions are the resource cache's keys and an edit rebuilds only what it invalidates.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from ..volume import Volume
 from .context import gl_info
 from .encode import encode_frame
 from .renderer import Renderer
-from .scene import PARTS, Scene
+from .resources import DEFAULT_GPU_BYTES, DEFAULT_HOST_BYTES
+from .scene import Scene
 
 #: Volumes kept loaded in the worker; older ones are re-read from their spec on demand.
 MAX_VOLUMES = 4
@@ -39,10 +40,11 @@ def load_volume(spec: dict) -> Volume:
 
 
 class Engine:
-    def __init__(self) -> None:
-        self.renderer = Renderer()
+    """Args: the resource cache budgets in bytes (render/resources.py has the defaults)."""
+
+    def __init__(self, gpu_cache_bytes: int = DEFAULT_GPU_BYTES, host_cache_bytes: int = DEFAULT_HOST_BYTES) -> None:
+        self.renderer = Renderer(gpu_cache_bytes=gpu_cache_bytes, host_cache_bytes=host_cache_bytes)
         self.volumes: OrderedDict[str, Volume] = OrderedDict()
-        self.scenes: dict[str, tuple[Scene, dict[str, int]]] = {}
 
     def info(self) -> dict:
         return gl_info()
@@ -52,27 +54,22 @@ class Engine:
         if vol is None:
             vol = self.volumes[key] = load_volume(spec)
             while len(self.volumes) > MAX_VOLUMES:
-                self.volumes.popitem(last=False)
+                # A re-read volume gets a new version, so the old one's resources can never hit again.
+                _, old = self.volumes.popitem(last=False)
+                self.renderer.cache.drop_volume(old.version)
         self.volumes.move_to_end(key)
         return vol
 
-    def scene(self, scene_id: str, parts: dict, versions: dict[str, int]) -> Scene:
-        entry = self.scenes.get(scene_id)
-        if entry is None:
-            scene = Scene.from_json(parts)
-            self.scenes[scene_id] = (scene, dict(versions))
-            return scene
-        scene, seen = entry
-        changed = {p: parts[p] for p in PARTS if p in parts and versions.get(p) != seen.get(p)}
-        if changed:
-            scene.update(changed)
-            seen.update({p: versions.get(p) for p in changed})
-        return scene
+    def scene(self, parts: dict, versions: dict) -> Scene:
+        """The request's scene. Its versions must be the gateway's: a fresh local one could
+        equal another scene's gateway version and hit that scene's cached TF table."""
+        # No light bound here: the gateway checked limits.max_lights before sending.
+        return Scene.from_json(parts, versions=versions, max_lights=None)
 
     def render(self, req: dict) -> tuple[dict, bytes]:
         t0 = time.perf_counter()
         vol = self.volume(req["volume"]["key"], req["volume"]["spec"])
-        scene = self.scene(req["scene_id"], req["scene"], req.get("versions", {}))
+        scene = self.scene(req["scene"], req["versions"])
         img = self.renderer.render(scene, vol, int(req["width"]), int(req["height"]),
                                    interactive=bool(req.get("interactive", False)))
         t1 = time.perf_counter()
@@ -86,13 +83,12 @@ class Engine:
         return header, payload
 
     def drop_scene(self, scene_id: str) -> None:
-        self.scenes.pop(scene_id, None)
+        """Nothing is held per scene (resources are keyed by versions and age out by LRU)."""
 
     def drop_volume(self, key: str) -> None:
         vol = self.volumes.pop(key, None)
         if vol is not None:
-            v = vol.version  # unique among all versions in the process (versions.py)
-            self.renderer.cache.drop(lambda kind, k: k == v or (isinstance(k, tuple) and v in k))
+            self.renderer.cache.drop_volume(vol.version)
 
     def stats(self) -> dict:
         return self.renderer.stats()

@@ -6,9 +6,13 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Literal
 
+from .renderers import RENDERERS as _TABLE
+
 Compositing = Literal["extinction", "alpha", "mip", "minip", "average"]
+#: Every compositing form some renderer supports; each renderer's own list is in its table entry.
 COMPOSITING: tuple[str, ...] = ("extinction", "alpha", "mip", "minip", "average")
-RENDERERS: tuple[str, ...] = ("raycast",)
+#: Renderer names, from the table (render/renderers/__init__.py), the one place they live.
+RENDERERS: tuple[str, ...] = tuple(_TABLE)
 GRADIENTS: tuple[str, ...] = ("auto", "on_the_fly", "precomputed")
 MAX_CLIP_PLANES = 6  # the shader unrolls a fixed-size array; peers (VTK, ParaView) also stop at 6
 
@@ -59,6 +63,9 @@ class RenderOptions:
     def __post_init__(self) -> None:
         _check(self.renderer in RENDERERS, f"render.renderer must be one of {RENDERERS}", "/renderer")
         _check(self.compositing in COMPOSITING, f"render.compositing must be one of {COMPOSITING}", "/compositing")
+        supported = _TABLE[self.renderer].compositing
+        _check(self.compositing in supported,
+               f"renderer {self.renderer!r} supports compositing {supported}, not {self.compositing!r}", "/compositing")
         _check(self.gradients in GRADIENTS, f"render.gradients must be one of {GRADIENTS}", "/gradients")
         _check(_finite(self.step) and 0.0 < self.step <= 64.0, "render.step must be in (0, 64] voxels", "/step")
         _check(_finite(self.ert) and 0.0 <= self.ert < 1.0, "render.ert must be in [0, 1)", "/ert")

@@ -12,9 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..volume import Volume
-from .raycast import box_bounds
+from .geometry import box_bounds
+from .lighting import WorldLight, world_lights
 from .scene import Scene
-from .transfer import TfTable, reference_step, tf_table
+from .transfer import SampledTf, reference_step, tf_table
 
 #: Samples per batch: bounds memory at ~ 8 arrays x 8 bytes x this.
 _BATCH_SAMPLES = 2_000_000
@@ -66,7 +67,7 @@ def trilinear(data: np.ndarray, xi: np.ndarray) -> np.ndarray:
     return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
 
 
-def _lut(table: TfTable, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _lut(table: SampledTf, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Linear interpolation in the TF table (as the GL LUT texture filters), clamped at the ends."""
     lo, hi = table.domain
     n = table.tau.shape[0]
@@ -79,7 +80,7 @@ def _lut(table: TfTable, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def ray_intervals(scene: Scene, volume: Volume, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    lo, hi = box_bounds(volume, scene.render.crop)
+    lo, hi = box_bounds(volume.extent, scene.render.crop)
     with np.errstate(divide="ignore", invalid="ignore"):
         dd = np.where(np.abs(d) < 1e-30, 1e-30, d)
         ta, tb = (lo - o) / dd, (hi - o) / dd
@@ -128,7 +129,7 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
     spacing = np.array(volume.spacing)
     half_n = (np.array(volume.dims, dtype=np.float64) - 1) / 2
     o_all, d_all = scene.camera.rays(width, height, pixels)
-    light_dir = -scene.camera.basis(width / height)[1]
+    lights = world_lights(scene.lights, scene.camera)
     t0_all, t1_all = ray_intervals(scene, volume, o_all, d_all)
     out = np.zeros((len(pixels), 4))
     bg = np.asarray(opts.background, dtype=np.float64)
@@ -148,7 +149,7 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
                 end += 1
             sel = order[start:end]
             out[sel] = _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o_all[sel], d_all[sel],
-                                  t0_all[sel], t1_all[sel], j_all[sel], int(ks[end - 1]), volume, light_dir)
+                                  t0_all[sel], t1_all[sel], j_all[sel], int(ks[end - 1]), volume, lights)
             start = end
         # Background behind the volume, as in the shader.
         out[idx] = out[idx] + (1.0 - out[idx, 3:4]) * bg
@@ -156,7 +157,7 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
 
 
 def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j, kmax, volume,
-               light_dir) -> np.ndarray:
+               lights) -> np.ndarray:
     k = np.arange(kmax, dtype=np.float64)[None, :]
     seg0 = t0[:, None] + k * dt
     valid = seg0 < t1[:, None]
@@ -181,7 +182,7 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
         return res
     rgb, tau = _lut(table, v)
     if opts.shading:
-        rgb = _shade(data, xi, rgb, d, opts, spacing, volume, light_dir)
+        rgb = _shade(data, xi, p, rgb, d, opts, spacing, volume, lights)
     tau_len = np.where(valid, tau * length / d0, 0.0)
     if comp == "extinction":
         depth_before = np.cumsum(tau_len, axis=1) - tau_len
@@ -199,8 +200,12 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
     return res
 
 
-def _shade(data, xi, rgb, d, opts, spacing, volume, light_dir) -> np.ndarray:
-    """Blinn–Phong with central differences of the trilinear field, as shading.glsl."""
+def _shade(data, xi, p, rgb, d, opts, spacing, volume, lights: tuple[WorldLight, ...]) -> np.ndarray:
+    """Blinn–Phong summed over the lights, central differences of the trilinear field: shading.glsl.
+
+    C·(k_a + k_d Σ I_l c_l |n·L_l|) + k_s Σ I_l c_l |n·H_l|^shininess, two-sided; point
+    lights have L = normalize(p_light − p) and no distance falloff.
+    """
     from .volume_texture import value_mapping
     a, _ = value_mapping(volume)
     g = np.empty(xi.shape)
@@ -210,13 +215,24 @@ def _shade(data, xi, rgb, d, opts, spacing, volume, light_dir) -> np.ndarray:
         g[..., axis] = (trilinear(data, xi + e) - trilinear(data, xi - e)) / (2.0 * spacing[axis]) / a
     length = np.linalg.norm(g, axis=-1)
     n = -g / np.maximum(length, 1e-300)[..., None]
-    light = light_dir[None, None, :]  # headlight: towards the eye along the view axis
-    h = light - d[:, None, :]
-    h /= np.linalg.norm(h, axis=-1, keepdims=True)
     m = opts.material
-    diff = np.abs((n * light).sum(-1))
-    spec = np.abs((n * h).sum(-1)) ** m.shininess
-    shaded = rgb * (m.ambient + m.diffuse * diff)[..., None] + (m.specular * spec)[..., None]
+    diff = np.zeros(rgb.shape)
+    spec = np.zeros(rgb.shape)
+    view = d[:, None, :]
+    for light in lights:
+        if light.point:
+            to = np.asarray(light.vector)[None, None, :] - p
+            L = to / np.maximum(np.linalg.norm(to, axis=-1, keepdims=True), 1e-300)
+        else:
+            L = np.broadcast_to(np.asarray(light.vector), p.shape)
+        h = L - view
+        hl = np.linalg.norm(h, axis=-1)
+        ndh = np.abs((n * h).sum(-1)) / np.maximum(hl, 1e-300)
+        c = np.asarray(light.radiance)
+        diff += np.abs((n * L).sum(-1))[..., None] * c
+        # A light straight behind the volume (L = view direction) has no half vector: no highlight.
+        spec += np.where(hl > 1e-6, ndh ** m.shininess, 0.0)[..., None] * c
+    shaded = rgb * (m.ambient + m.diffuse * diff) + m.specular * spec
     return np.where((length < 1e-8)[..., None], rgb, shaded)
 
 

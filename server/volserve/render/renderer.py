@@ -1,133 +1,131 @@
-"""The renderer: scene → plan → resources → passes → premultiplied linear RGBA float frame."""
+"""The frame loop: scene → plan (by the renderer table) → resources → passes → float RGBA frame.
+
+It knows no renderer: it runs ``plan.passes`` in order, and for each binds the declared
+resources to texture units, sets exactly the declared uniforms, applies the blend state
+and draws the geometry. Every GL object goes through the resource cache.
+"""
 
 from __future__ import annotations
+
+import re
+from functools import lru_cache
+from typing import Any
 
 import moderngl
 import numpy as np
 
 from ..volume import Volume
-from . import plan as P
 from .context import gl_context
-from .raycast import BRICK, RaycastPass, frame_uniforms
-from .resources import ResourceCache
+from .plan import FullScreenTriangle, Pass, Plan, ProxySlices, VolumeMeta, make_plan
+from .resources import DEFAULT_GPU_BYTES, DEFAULT_HOST_BYTES, BuildContext, ResourceCache
 from .scene import Scene
-from .shaders import source
-from .transfer import tf_table
-from .volume_texture import upload_volume
+from .shaders import expand
+
+_FACTORS = {"zero": moderngl.ZERO, "one": moderngl.ONE, "src_alpha": moderngl.SRC_ALPHA,
+            "one_minus_src_alpha": moderngl.ONE_MINUS_SRC_ALPHA, "dst_alpha": moderngl.DST_ALPHA,
+            "one_minus_dst_alpha": moderngl.ONE_MINUS_DST_ALPHA}
+_EQUATIONS = {"add": moderngl.FUNC_ADD, "max": moderngl.MAX, "min": moderngl.MIN}
+_UNIFORM = re.compile(r"^\s*uniform\s+\w+\s+(\w+)", re.M)
+
+
+class UndeclaredUniform(KeyError):
+    """A uniform the pass did not declare, or one its shaders do not have (a typo)."""
+
+
+@lru_cache(maxsize=None)
+def source_uniforms(*names: str) -> frozenset[str]:
+    """Uniform names declared in the given shader sources (includes expanded, every #if branch)."""
+    return frozenset(u for n in names for u in _UNIFORM.findall(expand(n)))
+
+
+class UniformBinder:
+    """Sets a pass's uniforms on its program; anything the pass did not declare raises.
+
+    A declared uniform that the compiler dropped (unused in this variant) is skipped, but
+    only if the shader source declares it: a name in no source is a typo.
+    """
+
+    def __init__(self, program: moderngl.Program, p: Pass) -> None:
+        self.program = program
+        self.declared = set(p.uniforms) | set(p.resources)
+        self.sources = (p.program.vertex, p.program.fragment)
+
+    def set(self, name: str, value: Any) -> None:
+        if name not in self.declared:
+            raise UndeclaredUniform(f"uniform {name!r} is not declared by the pass")
+        if name not in self.program:
+            if name not in source_uniforms(*self.sources):
+                raise UndeclaredUniform(f"uniform {name!r} is in no shader of {self.sources}")
+            return
+        u = self.program[name]
+        # moderngl takes a 1-element uniform array (vec4 u_planes[1]) as a plain vec4.
+        if u.array_length == 1 and isinstance(value, list) and len(value) == 1:
+            value = value[0]
+        u.value = value
 
 
 class Renderer:
-    """Owns the GL objects of one process; every derived resource goes through ``cache``."""
+    """Runs plans in one process's GL context; every derived resource goes through ``cache``.
 
-    def __init__(self, ctx: moderngl.Context | None = None) -> None:
+    Args:
+        gpu_cache_bytes, host_cache_bytes: the cache budgets (render/resources.py defaults).
+    """
+
+    def __init__(self, ctx: moderngl.Context | None = None, gpu_cache_bytes: int = DEFAULT_GPU_BYTES,
+                 host_cache_bytes: int = DEFAULT_HOST_BYTES) -> None:
         self.ctx = ctx or gl_context()
-        self.cache = ResourceCache()
-        self.raycast = RaycastPass(self.ctx)
+        self.cache = ResourceCache(gpu_cache_bytes, host_cache_bytes)
         self.frames = 0
 
-    # -- resources (each one: key from input versions, build only on a miss) --------------
-    def _volume_texture(self, volume: Volume):
-        return self.cache.get(P.VOLUME_TEXTURE, volume.version, lambda: upload_volume(self.ctx, volume))
-
-    def _tf_table(self, scene: Scene, volume: Volume):
-        # The TF domain defaults to the volume's range, so the table depends on both.
-        return self.cache.get("tf_table", (scene.versions["tf"], volume.version), lambda: tf_table(scene.tf, volume))
-
-    def _tf_lut(self, scene: Scene, volume: Volume):
-        def build():
-            data = self._tf_table(scene, volume).texture_data
-            tex = self.ctx.texture((data.shape[0], 1), 4, data.tobytes(), dtype="f4")
-            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-            tex.repeat_x = tex.repeat_y = False
-            return tex
-        return self.cache.get(P.TF_LUT, (scene.versions["tf"], volume.version), build)
-
-    def _minmax_bricks(self, volume: Volume) -> np.ndarray:
-        from ..compute.fields import minmax_bricks
-        return self.cache.get(P.MINMAX_BRICKS, (volume.version, BRICK), lambda: minmax_bricks(volume.data, BRICK))
-
-    def _empty_space_map(self, scene: Scene, volume: Volume):
-        from ..compute.fields import empty_space_map
-
-        def build():
-            table = self._tf_table(scene, volume)
-            empty = empty_space_map(self._minmax_bricks(volume), table.tau, table.domain)
-            bz, by, bx = empty.shape
-            tex = self.ctx.texture3d((bx, by, bz), 1, np.ascontiguousarray(empty, dtype=np.uint8).tobytes(), dtype="f1")
-            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            return tex
-        return self.cache.get(P.EMPTY_SPACE_MAP, (scene.versions["tf"], volume.version, BRICK), build)
-
-    def _gradient_field(self, volume: Volume):
-        from ..compute.fields import gradient_field
-
-        def build():
-            # Shading needs only the direction: scale into [-1, 1] so half floats (11-bit
-            # mantissa, max 65504) hold 16-bit data on fine spacings too, at half the memory.
-            g = gradient_field(volume.data, volume.spacing)
-            peak = float(np.abs(g).max())
-            g = np.ascontiguousarray(g / peak if peak > 0 else g, dtype=np.float16)
-            tex = self.ctx.texture3d(volume.dims, 3, g.tobytes(), dtype="f2")
-            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-            tex.repeat_x = tex.repeat_y = tex.repeat_z = False
-            return tex
-        return self.cache.get(P.GRADIENT_FIELD, volume.version, build)
-
-    def _program(self, pplan: P.PassPlan) -> moderngl.Program:
-        def build():
-            return self.ctx.program(vertex_shader=source("fullscreen.vert"),
-                                    fragment_shader=source(pplan.shader, dict(pplan.defines)))
-        return self.cache.get("program", (pplan.shader, pplan.defines), build)
-
-    def _target(self, width: int, height: int) -> moderngl.Framebuffer:
-        # Cached per size: a drag alternates interactive and still sizes, and reallocating
-        # the float target on every switch would sit on the per-frame path.
-        return self.cache.get("frame_target", (width, height), lambda: _FrameTarget(self.ctx, width, height)).fbo
-
-    # -- frames -------------------------------------------------------------------------
     def render(self, scene: Scene, volume: Volume, width: int, height: int, interactive: bool = False,
                floor: bool = False) -> np.ndarray:
         """One frame, (H', W', 4) float32 premultiplied RGBA, row 0 at the top.
 
         Interactive frames come back at ``render.interactive.scale`` of the requested size.
         """
-        plan = P.make_plan(scene, width, height, interactive=interactive, floor=floor,
-                           voxels=int(volume.data.size))
-        pplan = plan.passes[0]
-        textures = {P.VOLUME_TEXTURE: self._volume_texture(volume)}
-        lut_domain, lut_size = (0.0, 1.0), 2
-        if P.TF_LUT in pplan.requires:
-            table = self._tf_table(scene, volume)
-            lut_domain, lut_size = table.domain, table.tau.shape[0]
-            textures[P.TF_LUT] = self._tf_lut(scene, volume)
-        brick_dims = None
-        if P.EMPTY_SPACE_MAP in pplan.requires:
-            tex = textures[P.EMPTY_SPACE_MAP] = self._empty_space_map(scene, volume)
-            brick_dims = tex.size
-        if P.GRADIENT_FIELD in pplan.requires:
-            textures[P.GRADIENT_FIELD] = self._gradient_field(volume)
-        prog = self._program(pplan)
-        uniforms = frame_uniforms(scene, volume, plan, lut_domain, lut_size)
-        if brick_dims is not None:
-            uniforms["u_brick_dims"] = tuple(brick_dims)
-        fbo = self._target(plan.width, plan.height)
-        self.raycast.run(prog, pplan, uniforms, textures, fbo)
-        data = fbo.read(components=4, dtype="f4")
+        plan = make_plan(scene, VolumeMeta.of(volume), width, height, interactive=interactive, floor=floor)
+        sources = BuildContext(self.ctx, volumes={volume.version: volume}, tfs={scene.versions["tf"]: scene.tf})
+        return self.run(plan, sources)
+
+    def run(self, plan: Plan, sources: BuildContext) -> np.ndarray:
+        with self.cache.frame():
+            target = self.cache.get(plan.target, sources)
+            fbo = target.fbo
+            fbo.use()
+            fbo.viewport = (0, 0, plan.width, plan.height)
+            for p in plan.passes:
+                self._draw(p, sources, fbo)
+            data = fbo.read(components=4, dtype="f4")
+        self.ctx.disable(moderngl.BLEND)
         self.frames += 1
         img = np.frombuffer(data, dtype=np.float32).reshape(plan.height, plan.width, 4)
         return np.ascontiguousarray(img[::-1])
 
+    def _draw(self, p: Pass, sources: BuildContext, fbo: moderngl.Framebuffer) -> None:
+        compiled = self.cache.get(p.program, sources)
+        binder = UniformBinder(compiled.program, p)
+        for unit, (sampler, node) in enumerate(p.resources.items()):
+            self.cache.get(node, sources).use(location=unit)
+            binder.set(sampler, unit)
+        for name, value in p.uniforms.items():
+            binder.set(name, value)
+        if p.clear is not None:
+            fbo.clear(*p.clear)
+        if p.blend is None:
+            self.ctx.disable(moderngl.BLEND)
+        else:
+            self.ctx.enable(moderngl.BLEND)
+            b = p.blend
+            self.ctx.blend_func = (_FACTORS[b.src_rgb], _FACTORS[b.dst_rgb], _FACTORS[b.src_alpha], _FACTORS[b.dst_alpha])
+            self.ctx.blend_equation = _EQUATIONS[b.equation]
+        g = p.geometry
+        if isinstance(g, FullScreenTriangle):
+            compiled.vao.render(moderngl.TRIANGLES, vertices=3)
+        elif isinstance(g, ProxySlices):
+            if g.n > 0:
+                compiled.vao.render(moderngl.TRIANGLES, vertices=g.vertices_per_slice, instances=g.n)
+        else:
+            raise TypeError(f"pass {p.name!r}: unknown geometry {g!r}")
+
     def stats(self) -> dict:
         return {**self.cache.stats(), "frames": self.frames}
-
-
-class _FrameTarget:
-    """A float RGBA render target; ``release`` frees the texture with the framebuffer."""
-
-    def __init__(self, ctx: moderngl.Context, width: int, height: int) -> None:
-        self.color = ctx.texture((width, height), 4, dtype="f4")
-        self.fbo = ctx.framebuffer(color_attachments=[self.color])
-
-    def release(self) -> None:
-        self.fbo.release()
-        self.color.release()

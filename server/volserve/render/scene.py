@@ -1,21 +1,32 @@
-"""A scene — volume, TF, lights, camera, renderer options — with one version per part.
+"""A scene — TF, lights, camera, renderer options — with one version per part and per light.
 
-Pure data: no GL. Versions come from one process-wide counter, so a version names one
-state of one part of one scene and resource caches can key on it directly. They are
-bumped in exactly one place, :meth:`Scene.update`.
+The one scene model: the gateway session holds one, and the engine rebuilds one per
+request from the wire with the gateway's versions (so those versions are the cache keys).
+Pure data, no GL. Versions come from the process-wide counter (``versions.py``) and move
+only at construction and in :meth:`Scene.update`; the volume is resolved by the caller.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 from ..tf import TransferFunction
+from ..tf.presets import PRESETS
 from ..versions import next_version
 from .camera import Camera, CameraError
 from .options import OptionsError, RenderOptions
 
 PARTS = ("camera", "tf", "lights", "render")
+#: Lights a scene may hold unless the caller passes another bound; the session passes its
+#: configured ``limits.max_lights``, the engine (behind the session's check) none.
+MAX_LIGHTS = 8
+LIGHT_TYPES = ("directional", "point")
+LIGHT_SPACES = ("world", "camera")
+_LIGHT_ID = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
+_LIGHT_KEYS = ("id", "type", "direction", "position", "space", "color", "intensity")
 
 
 class SceneError(ValueError):
@@ -26,63 +37,231 @@ class SceneError(ValueError):
         self.path = path
 
 
+class TooManyLights(SceneError):
+    """More lights than the bound; the session reports it as a limit (−32002) at ``/lights``."""
+
+    def __init__(self, count: int, limit: int) -> None:
+        super().__init__(f"at most {limit} lights, got {count}", "/lights")
+        self.count = count
+        self.limit = limit
+
+
 def default_tf_json() -> dict:
     """A TF that shows most volumes: transparent low values, a grey ramp above 20% of the range."""
     return {"preset": "ramp-grayscale"}
+
+
+@dataclass(frozen=True)
+class Light:
+    """A light source. ``direction`` is where a directional light's light travels; camera space
+    is x right, y up, −z forward with the origin at the eye (render/lighting.py)."""
+
+    id: str
+    type: str = "directional"
+    space: str = "camera"
+    direction: tuple[float, float, float] | None = (0.0, 0.0, -1.0)
+    position: tuple[float, float, float] | None = None
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"id": self.id, "type": self.type, "space": self.space}
+        if self.type == "directional":
+            out["direction"] = list(self.direction or ())
+        else:
+            out["position"] = list(self.position or ())
+        out["color"] = list(self.color)
+        out["intensity"] = self.intensity
+        return out
+
+    @classmethod
+    def from_json(cls, obj: Any, light_id: str, where: str = "") -> "Light":
+        """Parse one light (its id already resolved); errors carry ``where`` + the field."""
+        if not isinstance(obj, Mapping):
+            raise SceneError("a light is an object", where)
+        for k in obj:
+            if k not in _LIGHT_KEYS:
+                raise SceneError(f"unknown light field {k!r}", f"{where}/{k}")
+        typ = obj.get("type")
+        if typ not in LIGHT_TYPES:
+            raise SceneError(f"light type must be one of {LIGHT_TYPES}", f"{where}/type")
+        space = obj.get("space", "camera")
+        if space not in LIGHT_SPACES:
+            raise SceneError(f"light space must be one of {LIGHT_SPACES}", f"{where}/space")
+        kw: dict[str, Any] = {"id": light_id, "type": typ, "space": space}
+        if typ == "directional":
+            if "position" in obj:
+                raise SceneError("a directional light has a direction, not a position", f"{where}/position")
+            d = _vec3(obj.get("direction", (0.0, 0.0, -1.0)), f"{where}/direction")
+            if not any(d):
+                raise SceneError("light direction must not be zero", f"{where}/direction")
+            kw["direction"], kw["position"] = d, None
+        else:
+            if "direction" in obj:
+                raise SceneError("a point light has a position, not a direction", f"{where}/direction")
+            if "position" not in obj:
+                raise SceneError("a point light needs a position", f"{where}/position")
+            kw["position"], kw["direction"] = _vec3(obj["position"], f"{where}/position"), None
+        color = _vec3(obj.get("color", (1.0, 1.0, 1.0)), f"{where}/color")
+        if not all(0.0 <= c <= 1.0 for c in color):
+            raise SceneError("light color components must be in [0, 1]", f"{where}/color")
+        kw["color"] = color
+        intensity = obj.get("intensity", 1.0)
+        if not _number(intensity) or not 0.0 <= intensity <= 1000.0:
+            raise SceneError("light intensity must be a number in [0, 1000]", f"{where}/intensity")
+        kw["intensity"] = float(intensity)
+        return cls(**kw)
+
+
+def default_lights() -> tuple[Light, ...]:
+    """A scene created without ``lights``: the camera-space headlight."""
+    return (Light("l1"),)
+
+
+def parse_lights(obj: Any, max_lights: int | None = MAX_LIGHTS) -> tuple[Light, ...]:
+    """A lights list; missing ids become ``l1``, ``l2``, … (lowest unused). Paths are relative to it."""
+    if not isinstance(obj, list):
+        raise SceneError("lights must be a list", "")
+    if max_lights is not None and len(obj) > max_lights:
+        raise TooManyLights(len(obj), max_lights)
+    taken: dict[str, int] = {}
+    for i, item in enumerate(obj):
+        if isinstance(item, Mapping) and "id" in item:
+            lid = item["id"]
+            if not isinstance(lid, str) or not _LIGHT_ID.match(lid):
+                raise SceneError("light id must match ^[A-Za-z0-9_-]{1,32}$", f"/{i}/id")
+            if lid in taken:
+                raise SceneError(f"duplicate light id {lid!r} (also at /lights/{taken[lid]})", f"/{i}/id")
+            taken[lid] = i
+    out, n = [], 1
+    for i, item in enumerate(obj):
+        lid = item.get("id") if isinstance(item, Mapping) else None
+        if lid is None:
+            while f"l{n}" in taken:
+                n += 1
+            lid = f"l{n}"
+            taken[lid] = i
+        out.append(Light.from_json(item, lid, f"/{i}"))
+    return tuple(out)
 
 
 @dataclass
 class Scene:
     camera: Camera
     tf: TransferFunction
-    lights: list[dict] = field(default_factory=list)
+    lights: tuple[Light, ...] = field(default_factory=default_lights)
     render: RenderOptions = field(default_factory=RenderOptions)
-    versions: dict[str, int] = field(default_factory=lambda: {p: next_version() for p in PARTS})
+    versions: dict[str, Any] = field(default_factory=dict)
+    max_lights: int | None = MAX_LIGHTS
+
+    def __post_init__(self) -> None:
+        self.lights = tuple(self.lights)
+        v = dict(self.versions)
+        for p in PARTS:
+            if not isinstance(v.get(p), int):
+                v[p] = next_version()
+        given = v.get("light") if isinstance(v.get("light"), Mapping) else {}
+        # A wire without per-light versions (an older gateway) gives each light the list's version:
+        # stable across requests, which is all a cache key needs.
+        v["light"] = {lt.id: int(given.get(lt.id, v["lights"])) for lt in self.lights}
+        self.versions = v
+
+    @property
+    def version(self) -> int:
+        """The scene's version: the newest of its parts' and lights' (one counter)."""
+        return max([self.versions[p] for p in PARTS] + list(self.versions["light"].values()))
+
+    def versions_json(self) -> dict:
+        """``{camera, tf, lights, render, light: {id: version}}`` (a copy)."""
+        return {**{p: self.versions[p] for p in PARTS}, "light": dict(self.versions["light"])}
 
     @classmethod
-    def from_json(cls, obj: dict, default_camera: Camera | None = None) -> "Scene":
-        """Build a scene from its JSON parts (``volume`` is ignored: the caller resolves it)."""
-        camera = _parse("camera", obj.get("camera"), lambda j: (default_camera or Camera()).merged(j),
-                        default_camera or Camera())
+    def from_json(cls, obj: Mapping[str, Any], default_camera: Camera | None = None,
+                  versions: Mapping[str, Any] | None = None, *, max_lights: int | None = MAX_LIGHTS) -> "Scene":
+        """Build a scene from its JSON parts (``volume`` is ignored: the caller resolves it).
+
+        A top-level ``preset`` gives its TF and merges its render options under the given
+        ``render``; an explicit ``tf`` wins over the preset's. ``versions`` (the gateway's)
+        become this scene's; parts they do not name get fresh ones.
+        """
+        preset = _preset(obj.get("preset"))
+        base_cam = default_camera or Camera()
+        camera = _parse("camera", obj.get("camera"), base_cam.merged, base_cam)
         tf = _parse("tf", obj.get("tf"), TransferFunction.from_json, None)
         if tf is None:
-            tf = TransferFunction.from_json(default_tf_json())
-        render = _parse("render", obj.get("render"), RenderOptions.from_json, RenderOptions())
-        lights = _parse("lights", obj.get("lights"), _lights, [])
-        return cls(camera=camera, tf=tf, lights=lights, render=render)
+            tf = TransferFunction.from_json(preset.tf if preset else default_tf_json())
+        render = RenderOptions()
+        if preset is not None:
+            render = _parse("render", preset.render, render.merged, render)
+        render = _parse("render", obj.get("render"), render.merged, render)
+        lights = _parse("lights", obj.get("lights"), lambda j: parse_lights(j, max_lights), None)
+        return cls(camera=camera, tf=tf, lights=default_lights() if lights is None else lights, render=render,
+                   versions=dict(versions or {}), max_lights=max_lights)
 
     def to_json(self) -> dict:
-        return {"camera": self.camera.to_json(), "tf": self.tf.to_json(), "lights": list(self.lights),
-                "render": self.render.to_json()}
+        """Normalised: every default filled in, presets expanded, every light with its id."""
+        return {"camera": self.camera.to_json(), "tf": self.tf.to_json(),
+                "lights": [lt.to_json() for lt in self.lights], "render": self.render.to_json()}
 
-    def update(self, parts: dict[str, Any]) -> set[str]:
+    def update(self, parts: Mapping[str, Any]) -> set[str]:
         """Apply a partial update (JSON parts); returns the names of the parts that changed.
 
         Validation happens before anything is assigned, so a bad update leaves the scene as
-        it was. camera and render merge field by field; tf and lights are replaced whole.
+        it was. camera and render merge field by field; tf and lights are replaced whole;
+        ``preset`` replaces the TF (unless ``tf`` is given) and merges its render options
+        under the given ``render``.
         """
+        preset = _preset(parts.get("preset"))
         new: dict[str, Any] = {}
         if "camera" in parts:
             new["camera"] = _parse("camera", parts["camera"], self.camera.merged, self.camera)
         if "tf" in parts:
             new["tf"] = _parse("tf", parts["tf"], TransferFunction.from_json, self.tf)
+        elif preset is not None:
+            new["tf"] = TransferFunction.from_json(preset.tf)
+        render = self.render
+        if preset is not None:
+            render = _parse("render", preset.render, render.merged, render)
         if "render" in parts:
-            new["render"] = _parse("render", parts["render"], self.render.merged, self.render)
+            render = _parse("render", parts["render"], render.merged, render)
+        if render is not self.render:
+            new["render"] = render
         if "lights" in parts:
-            new["lights"] = _parse("lights", parts["lights"], _lights, self.lights)
+            new["lights"] = _parse("lights", parts["lights"], lambda j: parse_lights(j, self.max_lights), self.lights)
+        old_lights = {lt.id: lt for lt in self.lights}
         changed = set()
+        versions = {**self.versions, "light": dict(self.versions["light"])}
         for name, value in new.items():
-            if value != getattr(self, name):
-                setattr(self, name, value)
-                self.versions[name] = next_version()   # the one place versions move
-                changed.add(name)
+            if value == getattr(self, name):
+                continue
+            setattr(self, name, value)
+            versions[name] = next_version()   # the one place versions move
+            changed.add(name)
+        if "lights" in changed:
+            # A light keeps its version while it is unchanged (reordering or editing another
+            # light moves only ``lights``): later a shadow cache per light keys on it.
+            versions["light"] = {lt.id: self.versions["light"][lt.id] if old_lights.get(lt.id) == lt
+                                 else next_version() for lt in self.lights}
+        self.versions = versions
         return changed
 
 
-def _lights(obj) -> list[dict]:
-    if not isinstance(obj, list):
-        raise SceneError("lights must be a list", "")
-    return [dict(x) for x in obj]
+def _preset(name: Any):
+    if name is None:
+        return None
+    if not isinstance(name, str) or name not in PRESETS:
+        raise SceneError(f"unknown preset {name!r}; expected one of {sorted(PRESETS)}", "/preset")
+    return PRESETS[name]
+
+
+def _vec3(v: Any, where: str) -> tuple[float, float, float]:
+    if not isinstance(v, (list, tuple)) or len(v) != 3 or not all(_number(c) for c in v):
+        raise SceneError("expected three finite numbers", where)
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _parse(part: str, obj, fn, default):
@@ -93,6 +272,8 @@ def _parse(part: str, obj, fn, default):
     try:
         return fn(obj)
     except (CameraError, OptionsError, SceneError) as e:
+        if isinstance(e, TooManyLights):
+            raise
         raise SceneError(str(e), f"/{part}{e.path}") from None
     except ValueError as e:  # TFError and friends carry .path too
         raise SceneError(str(e), f"/{part}{getattr(e, 'path', '')}") from None

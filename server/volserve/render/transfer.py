@@ -21,10 +21,14 @@ ALPHA_MAX = 1.0 - 1e-6
 
 
 @dataclass(frozen=True)
-class TfTable:
+class SampledTf:
     domain: tuple[float, float]   # data values of the first and last entry
     rgba: np.ndarray              # (n, 4) float64 straight rgb and alpha per reference step
     tau: np.ndarray               # (n,) float64 optical depth of one reference step D0
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.rgba.nbytes + self.tau.nbytes)
 
     @property
     def texture_data(self) -> np.ndarray:
@@ -32,17 +36,23 @@ class TfTable:
         return np.column_stack([self.rgba[:, :3], self.tau]).astype(np.float32)
 
 
-def tf_table(tf: TransferFunction, volume: Volume, n: int = LUT_SIZE) -> TfTable:
-    resolved = tf.resolved(volume.value_range)
-    lo, hi = (float(v) for v in resolved.domain)
+def tf_domain(tf: TransferFunction, value_range: tuple[float, float]) -> tuple[float, float]:
+    """The data values of the table's first and last entry (planners need it without building)."""
+    lo, hi = (float(v) for v in tf.resolved(value_range).domain)
     if not hi > lo:
         hi = lo + 1.0  # constant volume: any non-empty domain maps it to the first entry
+    return lo, hi
+
+
+def tf_table(tf: TransferFunction, volume: Volume, n: int = LUT_SIZE) -> SampledTf:
+    resolved = tf.resolved(volume.value_range)
+    lo, hi = tf_domain(tf, volume.value_range)
     rgba = np.asarray(resolved.lut(n), dtype=np.float64)
     alpha = np.clip(rgba[:, 3], 0.0, ALPHA_MAX)
     # Float32 round trip first so GL and the reference integrate the same tabulated numbers.
     tau = (-np.log1p(-alpha)).astype(np.float32).astype(np.float64)
     rgba = rgba.astype(np.float32).astype(np.float64)
-    return TfTable(domain=(lo, hi), rgba=rgba, tau=tau)
+    return SampledTf(domain=(lo, hi), rgba=rgba, tau=tau)
 
 
 def reference_step(volume: Volume) -> float:

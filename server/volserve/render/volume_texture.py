@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-import moderngl
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..volume import Volume
+
+if TYPE_CHECKING:  # planners import value_mapping and must stay GL-free
+    import moderngl
 
 # (texture dtype, scale A, offset B): data value = A * s + B for a sampled texel value s.
 # u1/u2 use normalised formats so they filter linearly (PLATFORM.md: 'u2' is an integer
@@ -23,11 +27,17 @@ _FORMATS = {
 
 def value_mapping(volume: Volume) -> tuple[float, float]:
     """(A, B) with data value = A * s + B."""
-    _, a, b = _FORMATS[volume.data.dtype.str.lstrip("<>|=")]
+    return dtype_mapping(volume.data.dtype.str.lstrip("<>|="))
+
+
+def dtype_mapping(dtype: str) -> tuple[float, float]:
+    """(A, B) for a volume dtype code (u1, u2, i2, f4)."""
+    _, a, b = _FORMATS[dtype]
     return a, b
 
 
-def upload_volume(ctx: moderngl.Context, volume: Volume) -> moderngl.Texture3D:
+def upload_volume(ctx: "moderngl.Context", volume: Volume) -> "moderngl.Texture3D":
+    import moderngl
     key = volume.data.dtype.str.lstrip("<>|=")
     fmt, _, _ = _FORMATS[key]
     data = volume.data

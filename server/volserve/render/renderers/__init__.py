@@ -1,0 +1,37 @@
+"""The renderer table: ``render.renderer`` names an entry; its ``plan`` turns a scene into passes.
+
+Adding a renderer is one module here plus one entry below (and its shaders); the frame
+loop (render/renderer.py), the options check and ``server.hello`` read this table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
+from . import raycast
+
+if TYPE_CHECKING:
+    from ..plan import FrameRequest, Plan, VolumeMeta
+    from ..scene import Scene
+
+
+@dataclass(frozen=True)
+class RendererEntry:
+    name: str
+    description: str
+    compositing: tuple[str, ...]          # the compositing forms it supports, default first
+    plan: Callable[["Scene", "VolumeMeta", "FrameRequest"], "Plan"]
+
+    def to_json(self) -> dict:
+        """As ``server.hello`` lists it."""
+        return {"name": self.name, "description": self.description, "compositing": list(self.compositing)}
+
+
+RENDERERS: dict[str, RendererEntry] = {
+    e.name: e for e in (
+        RendererEntry("raycast", raycast.DESCRIPTION, raycast.COMPOSITING, raycast.plan),
+    )
+}
+
+__all__ = ["RENDERERS", "RendererEntry"]

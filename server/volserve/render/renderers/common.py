@@ -1,0 +1,102 @@
+"""Plan pieces every GL renderer shares: camera rays, classification, shading and clipping.
+
+Each helper returns the defines, sampler resources and uniforms of one feature, so a
+renderer composes its passes from them and both renderers feed the shared GLSL includes
+(``rays.glsl``, ``shading.glsl``) the same numbers. Pure functions: no GL.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..geometry import box_bounds
+from ..lighting import world_lights
+from ..nodes import BRICK, EmptySpaceMap, GradientField, Node, TfLut, VolumeTexture
+from ..plan import GRADIENT_AUTO_MAX_VOXELS, VolumeMeta
+from ..transfer import LUT_SIZE, reference_step, tf_domain
+
+if TYPE_CHECKING:
+    from ..options import RenderOptions
+    from ..scene import Scene
+
+
+@dataclass
+class Feature:
+    """Defines, sampler resources and uniforms collected for one pass."""
+
+    defines: dict[str, Any] = field(default_factory=dict)
+    resources: dict[str, Node] = field(default_factory=dict)
+    uniforms: dict[str, Any] = field(default_factory=dict)
+
+
+def camera(scene: "Scene", width: int, height: int, f: Feature) -> None:
+    """Primary rays of rays.glsl, matching :meth:`Camera.rays` pixel for pixel."""
+    eye, fwd, rs, us = scene.camera.basis(width / height)
+    f.uniforms.update({"u_eye": tuple(eye), "u_fwd": tuple(fwd), "u_right": tuple(rs), "u_upv": tuple(us),
+                       "u_ortho": int(scene.camera.projection == "orthographic"), "u_size": (width, height)})
+
+
+def box(volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = box_bounds(volume.extent, opts.crop)
+    f.uniforms.update({"u_box_lo": tuple(lo), "u_box_hi": tuple(hi)})
+    return lo, hi
+
+
+def classification(scene: "Scene", volume: VolumeMeta, f: Feature) -> None:
+    """Post-classification: texel → data value → LUT coordinate → (r, g, b, tau·D0)."""
+    tf_v = scene.versions["tf"]
+    f.resources.update({"u_volume": VolumeTexture(volume.version), "u_lut": TfLut(tf_v, volume.version)})
+    a, b = volume.value_mapping
+    lo, hi = tf_domain(scene.tf, volume.value_range)
+    # Texel centres: entry i of n sits at (i + 0.5)/n, the data value lo + i (hi - lo)/(n - 1).
+    k = (LUT_SIZE - 1) / (LUT_SIZE * (hi - lo))
+    dims = np.array(volume.dims, dtype=np.float64)
+    f.uniforms.update({"u_lut_scale": a * k, "u_lut_offset": (b - lo) * k + 0.5 / LUT_SIZE,
+                       "u_inv_extent": tuple(1.0 / (dims * np.array(volume.spacing))),
+                       "u_inv_ref_step": 1.0 / reference_step(volume)})
+
+
+def skip_empty(scene: "Scene", volume: VolumeMeta, f: Feature) -> None:
+    """The EmptySpaceMap and the brick grid it is indexed by."""
+    f.defines["SKIP_EMPTY"] = True
+    f.resources["u_empty"] = EmptySpaceMap(scene.versions["tf"], volume.version, BRICK)
+    f.uniforms.update({"u_dims": tuple(float(n) for n in volume.dims), "u_spacing": tuple(volume.spacing),
+                       "u_brick": float(BRICK),
+                       # compute/fields.py: ceil(n / B) bricks per axis, brick b covering [bB, (b+1)B]
+                       "u_brick_dims": tuple(int(math.ceil(n / BRICK)) for n in volume.dims)})
+
+
+def shading(scene: "Scene", volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> None:
+    """Blinn–Phong over the scene's lights (shading.glsl); the light count is compile-time."""
+    f.defines["SHADING"] = True
+    precompute = opts.gradients == "precomputed" or (
+        opts.gradients == "auto" and volume.voxels <= GRADIENT_AUTO_MAX_VOXELS)
+    if precompute:
+        f.defines["GRADIENT_PRECOMPUTED"] = True
+        f.resources["u_grad"] = GradientField(volume.version)
+    dims = np.array(volume.dims, dtype=np.float64)
+    spacing = np.array(volume.spacing)
+    m = opts.material
+    f.uniforms.update({"u_material": (m.ambient, m.diffuse, m.specular, m.shininess),
+                       "u_texel": tuple(1.0 / dims), "u_inv_2spacing": tuple(1.0 / (2.0 * spacing))})
+    lights = world_lights(scene.lights, scene.camera)
+    f.defines["N_LIGHTS"] = len(lights)
+    if lights:
+        f.uniforms["u_light_vec"] = [lt.vec4 for lt in lights]
+        f.uniforms["u_light_color"] = [lt.radiance for lt in lights]
+
+
+def clip_planes(opts: "RenderOptions", f: Feature) -> None:
+    if opts.clip_planes:
+        f.defines["N_CLIP_PLANES"] = len(opts.clip_planes)
+        f.uniforms["u_planes"] = [tuple(p) for p in opts.clip_planes]
+
+
+def background(opts: "RenderOptions") -> tuple[float, float, float, float]:
+    """The background as premultiplied RGBA."""
+    bg = np.asarray(opts.background, dtype=np.float64)
+    return (*(bg[:3] * bg[3]), bg[3])  # type: ignore[return-value]
