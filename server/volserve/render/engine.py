@@ -9,10 +9,10 @@ versions are the resource cache's keys and an edit rebuilds only what it invalid
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from pathlib import Path
 
 from ..volume import Volume
+from ..volume.loaded import LoadedVolumes
 from .context import gl_info
 from .encode import encode_frame
 from .renderer import Renderer
@@ -42,23 +42,34 @@ def load_volume(spec: dict) -> Volume:
 class Engine:
     """Args: the resource cache budgets in bytes (render/resources.py has the defaults)."""
 
+    # Served by volserve.proc: GL ops on the main thread (where the context was made);
+    # describe (a file read and a histogram, no GL) in a lane of its own, so a slow or
+    # stuck read does not hold up frames of volumes already loaded.
+    concurrency = {"main": 1, "io": 1}
+    op_lanes = {"describe": "io"}
+
     def __init__(self, gpu_cache_bytes: int = DEFAULT_GPU_BYTES, host_cache_bytes: int = DEFAULT_HOST_BYTES) -> None:
         self.renderer = Renderer(gpu_cache_bytes=gpu_cache_bytes, host_cache_bytes=host_cache_bytes)
-        self.volumes: OrderedDict[str, Volume] = OrderedDict()
+        self.volumes = LoadedVolumes(MAX_VOLUMES)
 
     def info(self) -> dict:
         return gl_info()
 
     def volume(self, key: str, spec: dict) -> Volume:
-        vol = self.volumes.get(key)
-        if vol is None:
-            vol = self.volumes[key] = load_volume(spec)
-            while len(self.volumes) > MAX_VOLUMES:
-                # A re-read volume gets a new version, so the old one's resources can never hit again.
-                _, old = self.volumes.popitem(last=False)
-                self.renderer.cache.drop_volume(old.version)
-        self.volumes.move_to_end(key)
+        vol, evicted = self.volumes.get(key, lambda: load_volume(spec))
+        for old in evicted:
+            # A re-read volume gets a new version, so the old one's resources can never hit again.
+            self.renderer.cache.drop_volume(old.version)
         return vol
+
+    def describe(self, volume: dict) -> dict:
+        """``{info, extent, nbytes, default_tf}`` of ``{key, spec}`` (io lane); the volume stays
+        loaded for the renders that follow, so the gateway never reads voxels."""
+        from ..volume.description import describe_volume, read_errors
+        with read_errors():
+            # evict=False: freeing an evicted volume's GL resources is the main lane's job.
+            vol, _ = self.volumes.get(volume["key"], lambda: load_volume(volume["spec"]), evict=False)
+        return describe_volume(vol)
 
     def scene(self, parts: dict, versions: dict) -> Scene:
         """The request's scene. Its versions must be the gateway's: a fresh local one could
