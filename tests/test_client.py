@@ -38,6 +38,19 @@ def test_typed_results(server):
             assert hello.limits["upload_chunk_bytes"] == 64 * 1024
             assert hello.capabilities["gl"]["renderer"] == "fake"
             assert "sphere" in hello.capabilities["synthetic"]
+            # typed views of the capabilities, read from them (no copies in the client)
+            caps = hello.capabilities
+            assert hello.synthetic == caps["synthetic"] and hello.compositing == caps["compositing"]
+            assert hello.presets == caps["presets"] and hello.formats == caps["formats"]
+            assert [r.name for r in hello.renderers] == [r if isinstance(r, str) else r["name"]
+                                                         for r in caps["renderers"]]
+            assert "raycast" in [r.name for r in hello.renderers]
+            for r in hello.renderers:
+                assert r.compositing and set(r.compositing) <= set(hello.compositing)
+                assert hello.renderer(r.name) == r
+            with pytest.raises(KeyError, match="no renderer"):
+                hello.renderer("splat_sheet")
+            assert hello.defaults == caps.get("defaults", {}) and hello.gl_renderer == "fake"
             listing = await c.list_volumes()
             assert "tiny.npy" in [d["path"] for d in listing.datasets]
             assert {"kind", "description", "params"} <= set(listing.synthetic[0])
@@ -94,7 +107,7 @@ def test_upload_errors(server):
         async with AsyncClient.connect(server.url) as c:
             up = await c.call("volume.upload", {"name": "x", "dims": [64, 64, 32], "dtype": "u1"})
             assert up["bytes"] == 64 * 64 * 32 and up["chunk_bytes"] == 64 * 1024
-            from volserve.net.framing import pack_binary
+            from volserve_proto.framing import pack_binary
             await c._ws.send(pack_binary({"type": "upload", "upload": up["upload"], "offset": 0}, bytes(64 * 1024)))
             # a chunk at an offset that is not a multiple of chunk_bytes: refused at once (id null)
             await c._ws.send(pack_binary({"type": "upload", "upload": up["upload"], "offset": 10}, b"abc"))
@@ -158,6 +171,7 @@ def test_subscription_iterates_and_auto_acks(server):
 def test_errors_are_the_servers_classes(server):
     async def go():
         async with AsyncClient.connect(server.url) as c, AsyncClient.connect(server.url, validate=False) as raw:
+            assert c.validate and not raw.validate    # default: validate where jsonschema + proto/ exist
             vol = await c.open_volume(synthetic={"kind": "sphere", "size": 16})
             scene = await c.create_scene(vol)
             with pytest.raises(InvalidParams) as local:           # caught before sending

@@ -1,4 +1,4 @@
-"""Binary message framing: 4-byte big-endian header length, JSON header, payload."""
+"""Binary message framing (volserve_proto.framing): 4-byte big-endian header length, JSON header, payload."""
 
 from __future__ import annotations
 
@@ -10,12 +10,13 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT / "server") not in sys.path:
-    sys.path.insert(0, str(ROOT / "server"))
+if str(ROOT / "client") not in sys.path:
+    sys.path.insert(0, str(ROOT / "client"))
 
-from volserve.net import schemas  # noqa: E402
-from volserve.net.errors import ParseError  # noqa: E402
-from volserve.net.framing import MAX_HEADER_BYTES, pack_binary, unpack_binary  # noqa: E402
+# The one implementation (volserve.net.framing re-exports it for the server).
+from volserve_proto import schemas  # noqa: E402
+from volserve_proto.errors import ParseError  # noqa: E402
+from volserve_proto.framing import MAX_HEADER_BYTES, pack_binary, unpack_binary  # noqa: E402
 
 
 def test_round_trip_and_layout():
