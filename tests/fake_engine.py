@@ -9,7 +9,11 @@ gateway that forgot a field fails here rather than in the real engine.
 Triggers (scene content the fake reacts to, for error-path tests):
 * ``render.seed == 666``: raises a ValueError with ``path = "/render/seed"``;
 * ``render.seed == 999``: the process exits hard (a crash on every attempt);
-* ``render.seed == 777``: raises a RuntimeError (an engine bug).
+* ``render.seed == 777``: raises a RuntimeError (an engine bug);
+* ``describe`` of a file whose name starts with ``hang``: never returns (a stuck read).
+
+``describe`` reads the volume for real (numpy histogram, no GL or OpenCL), in an ``io``
+lane beside the ``main`` one, as the real engine does.
 """
 
 from __future__ import annotations
@@ -42,8 +46,26 @@ def _png(rgba8: np.ndarray) -> bytes:
             + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
 
 
+def load_volume(spec: dict):
+    """The engine's spec -> Volume (render/engine.py), without importing the GL stack."""
+    from pathlib import Path
+    if "path" in spec:
+        from volserve.volume.readers import open_volume
+        return open_volume(Path(spec["path"]))
+    if "synthetic" in spec:
+        from volserve.volume.synthetic import make_synthetic
+        return make_synthetic(spec["synthetic"])
+    from volserve.volume.readers import read_raw
+    r = spec["raw"]
+    return read_raw(Path(r["path"]), dims=tuple(r["dims"]), dtype=r["dtype"], endian=r.get("endian", "little"),
+                    spacing=tuple(r.get("spacing", (1, 1, 1))))
+
+
 class FakeEngine:
     """Renders the scene's background colour; sleeps ``base_s + sleep_per_mpix * megapixels``."""
+
+    concurrency = {"main": 1, "io": 1}
+    op_lanes = {"describe": "io"}
 
     def __init__(self, sleep_per_mpix: float = 0.0, base_s: float = 0.0) -> None:
         self.sleep_per_mpix = sleep_per_mpix
@@ -53,6 +75,7 @@ class FakeEngine:
         self.volumes: set[str] = set()
         self.dropped_scenes: list[str] = []
         self.dropped_volumes: list[str] = []
+        self.described: list[str] = []
 
     def info(self) -> dict:
         return {"renderer": "fake", "vendor": "volserve tests", "version": "0.0"}
@@ -94,6 +117,16 @@ class FakeEngine:
                   "render_ms": round((t1 - t0) * 1e3, 3), "encode_ms": round((time.perf_counter() - t1) * 1e3, 3)}
         return header, payload
 
+    def describe(self, volume: dict) -> dict:
+        from volserve.volume.description import describe_volume, numpy_histogram_counts, read_errors
+        spec = volume["spec"]
+        if os.path.basename(spec.get("path", "")).startswith("hang"):
+            time.sleep(1e9)
+        with read_errors():
+            vol = load_volume(spec)
+        self.described.append(volume["key"])
+        return describe_volume(vol, counts=numpy_histogram_counts(vol))
+
     def drop_scene(self, scene_id: str) -> None:
         self.scenes.discard(scene_id)
         self.dropped_scenes.append(scene_id)
@@ -105,7 +138,7 @@ class FakeEngine:
     def stats(self) -> dict:
         return {"renders": self.renders, "scenes": sorted(self.scenes), "volumes": sorted(self.volumes),
                 "dropped_scenes": list(self.dropped_scenes), "dropped_volumes": list(self.dropped_volumes),
-                "pid": os.getpid()}
+                "described": list(self.described), "pid": os.getpid()}
 
 
 class InlineBackend:
@@ -127,6 +160,13 @@ class InlineBackend:
             raise EngineValueError(str(e), getattr(e, "path", None), type(e).__name__) from None
         except Exception as e:
             raise EngineFailure(f"{type(e).__name__}: {e}", "") from None
+
+    async def describe(self, volume: dict, timeout: float | None = None) -> dict:
+        from volserve.render.worker import EngineValueError
+        try:
+            return self.engine.describe(volume)
+        except ValueError as e:
+            raise EngineValueError(str(e), getattr(e, "path", None), type(e).__name__) from None
 
     async def drop_scene(self, scene_id: str) -> None:
         self.engine.drop_scene(scene_id)

@@ -398,7 +398,8 @@ def test_render_snapshots_the_scene_at_arrival(server):
 
 
 def test_engine_that_cannot_start_fails_fast_with_its_reason(tmp_path):
-    """No GL (here: an engine factory that does not exist): the page and protocol work, frames fail clearly."""
+    """No GL (here: an engine factory that does not exist): the page and protocol work; opening a volume
+    (described by the worker: the gateway never reads voxels) fails fast with the worker's reason."""
     srv = start_server(tmp_path, engine_factory="fake_engine:NoSuchEngine")
     try:
         status, _, body = http_get(srv, "/healthz")
@@ -408,12 +409,11 @@ def test_engine_that_cannot_start_fails_fast_with_its_reason(tmp_path):
             async with AsyncClient.connect(srv.url) as c:
                 hello = await c.hello()
                 assert hello.capabilities["gl"] == {}
-                vol = await c.open_volume(synthetic={"kind": "sphere", "size": 16})
-                scene = await c.create_scene(vol)
+                assert {d["path"] for d in (await c.list_volumes()).datasets} >= {"tiny.npy"}
                 t0 = time.monotonic()
                 with pytest.raises(RenderFailed, match="NoSuchEngine") as e:
-                    await c.render(scene, 8, 8)
-                assert e.value.data["reason"] == "worker unavailable"
+                    await c.open_volume(synthetic={"kind": "sphere", "size": 16})
+                assert e.value.data["reason"] == "worker unavailable" and e.value.path == "/params/synthetic"
                 assert time.monotonic() - t0 < 1.0             # the failed start is remembered
         asyncio.run(go())
     finally:

@@ -36,6 +36,12 @@ class Limits:
     # Largest volume (voxels * bytes per voxel): 1 GiB is a 1024^3 u1 or 512^2x2048 u2,
     # about what fits as a 3D texture with derived fields beside it on a 8-16 GiB GPU.
     max_volume_bytes: int = 1 * GiB
+    # Seconds the render worker may take to read and describe a volume (volume.open/commit)
+    # before it is abandoned: the worker is killed and restarted, the open fails with -32002.
+    # A max_volume_bytes volume reads in ~5 s from a local disk and decodes (gzip NRRD/NIfTI)
+    # in ~20 s, its histogram takes ~1 s; 60 s leaves room for a slow disk, while a FIFO or a
+    # stalled network mount cannot hold an open (or the worker's io lane) forever.
+    load_timeout_s: int = 60
     # Scenes per connection: a viewer needs 1-4 (views, comparisons); 16 catches leaks in
     # scripts without getting in anyone's way.
     max_scenes_per_connection: int = 16

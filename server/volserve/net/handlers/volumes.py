@@ -1,7 +1,8 @@
 """``volume.*``: list the data directory, open files and synthetic volumes, uploads, close.
 
 The gateway keeps a volume's description (:class:`~volserve.net.volumes.LoadedVolume`),
-never its voxels; the render worker loads those from the spec sent with every request.
+never its voxels: the render worker loads and describes them (``backend.describe``) from
+the spec that every render request carries again.
 """
 
 from __future__ import annotations
@@ -12,10 +13,10 @@ import logging
 import os
 from typing import Callable
 
-from ...volume import Volume, VolumeError
-from ...volume.readers import list_datasets, open_volume, read_raw
-from ...volume.synthetic import describe_synthetic, make_synthetic
-from ..errors import BadVolume, FileNotFound, InvalidParams, LimitExceeded, UnknownId, UploadError
+from ...volume import VolumeError
+from ...volume.readers import list_datasets
+from ...volume.synthetic import describe_synthetic
+from ..errors import BadVolume, InvalidParams, LimitExceeded, RpcError, UnknownId, UploadError
 from ..protocol import ITEMSIZE
 from ..session import OpenVolume, Session, new_id
 from ..volumes import LoadedVolume, Upload, resolve_data_path
@@ -53,36 +54,32 @@ async def volume_open(session: Session, params: dict) -> dict:
         key = f"file:{target}:{st.st_mtime_ns}:{st.st_size}"
         spec: dict = {"path": str(target)}
         where = "/params/path"
-
-        def load() -> Volume:
-            return open_volume(target)
     else:
         synth = params["synthetic"]
         key = "synthetic:" + json.dumps(synth, sort_keys=True, separators=(",", ":"))
         spec = {"synthetic": synth}
         where = "/params/synthetic"
-
-        def load() -> Volume:
-            return make_synthetic(synth)
-    loaded = await acquire(session, key, load, where, is_file="path" in params)
+    loaded = await acquire(session, key, spec, where, is_file="path" in params)
     return add_volume(session, key, spec, loaded)
 
 
-async def acquire(session: Session, key: str, load: Callable[[], Volume], where: str, is_file: bool,
-                  on_free: Callable[[], None] | None = None) -> LoadedVolume:
-    """The shared description of volume ``key`` (loading it if nobody holds it), errors mapped to the wire."""
+async def acquire(session: Session, key: str, spec: dict, where: str, is_file: bool,
+                  on_free: Callable[[], None] | None = None, name: str | None = None) -> LoadedVolume:
+    """The shared description of volume ``key`` (the worker loads and describes it if nobody holds
+    it, within ``limits.load_timeout_s``), errors mapped to the wire."""
     try:
-        loaded = await session.services.volumes.acquire(key, load, on_free)
+        loaded = await session.services.volumes.acquire(
+            key, spec, session.services.backend.describe, timeout_s=session.limits.load_timeout_s,
+            on_free=on_free, name=name)
     except VolumeError as e:
         if is_file:
             # Name the file as the client knows it, not by the server's directory layout.
             text = str(e).replace(str(session.services.data_dir) + os.sep, "")
             raise BadVolume(text, path=where) from None
         raise InvalidParams(f"{where}: {e}", path=where, reason="synthetic") from None
-    except FileNotFoundError as e:
-        raise FileNotFound(f"{e.filename or key}: no such file", path=where) from None
-    except (OSError, MemoryError) as e:
-        raise BadVolume(f"cannot read the volume: {type(e).__name__}: {e}", path=where) from None
+    except RpcError as e:  # timeout, worker lost or unavailable (net/volumes.py): point at the field
+        e.data.setdefault("path", where)
+        raise
     try:
         session.limits.check_volume_bytes(loaded.nbytes, path=where)
     except LimitExceeded:
@@ -187,15 +184,9 @@ async def volume_commit(session: Session, params: dict) -> dict:
     key = f"upload:{uid}"
     spec = {"raw": {"path": str(up.path), "dims": list(up.dims), "dtype": up.dtype,
                     "spacing": list(up.spacing), "endian": up.endian}}
-
-    def load() -> Volume:
-        vol = read_raw(up.path, dims=up.dims, dtype=up.dtype, endian=up.endian, spacing=up.spacing)
-        vol.name = up.name
-        return vol
-
     try:
-        loaded = await acquire(session, key, load, "/params/upload", is_file=True,
-                               on_free=lambda: session.remove_file(up.path))
+        loaded = await acquire(session, key, spec, "/params/upload", is_file=True,
+                               on_free=lambda: session.remove_file(up.path), name=up.name)
     except BadVolume as e:
         session.remove_file(up.path)
         text = e.message.replace(str(up.path), repr(up.name))
