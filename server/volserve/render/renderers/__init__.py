@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
-from . import raycast
+from . import raycast, slicing
 
 if TYPE_CHECKING:
     from ..plan import FrameRequest, Plan, VolumeMeta
@@ -31,6 +31,7 @@ class RendererEntry:
 RENDERERS: dict[str, RendererEntry] = {
     e.name: e for e in (
         RendererEntry("raycast", raycast.DESCRIPTION, raycast.COMPOSITING, raycast.plan),
+        RendererEntry("slicing", slicing.DESCRIPTION, slicing.COMPOSITING, slicing.plan),
     )
 }
 
