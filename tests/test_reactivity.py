@@ -95,3 +95,58 @@ def test_scene_json_round_trip_and_bad_update_is_atomic():
         sc.update({"camera": {"fov": 10}, "render": {"step": -1}})
     assert e.value.path == "/render/step"
     assert sc.to_json() == before
+
+
+def test_a_light_edit_bumps_exactly_that_light():
+    """Per-light versions (later: one shadow cache per light) and what a light edit rebuilds."""
+    r = Renderer()
+    vol = make_synthetic({"kind": "phantom", "size": 32})
+    sc = Scene.from_json({"render": {"shading": True},
+                          "lights": [{"id": "key", "type": "directional"},
+                                     {"id": "bulb", "type": "point", "position": [0, 2, 2], "space": "world"}]},
+                         default_camera=framing_camera(vol.extent))
+    r.render(sc, vol, 32, 32)
+    before_v, before_b = sc.versions_json(), dict(r.cache.builds)
+    lights = sc.to_json()["lights"]
+    lights[1]["position"] = [2, 0, 2]
+    assert sc.update({"lights": lights}) == {"lights"}
+    after = sc.versions_json()
+    moved = {k for k in ("camera", "tf", "lights", "render") if after[k] != before_v[k]}
+    moved |= {f"light/{i}" for i in after["light"] if after["light"][i] != before_v["light"][i]}
+    assert moved == {"lights", "light/bulb"}
+    # Moving a light is a uniform: nothing is rebuilt; a third light is another program variant.
+    r.render(sc, vol, 32, 32)
+    assert _delta(before_b, dict(r.cache.builds)) == {}
+    before_b = dict(r.cache.builds)
+    sc.update({"lights": lights + [{"type": "directional", "space": "world"}]})
+    r.render(sc, vol, 32, 32)
+    assert _delta(before_b, dict(r.cache.builds)) == {"program": 1}
+    # Orbiting moves the camera only, and rebuilds nothing.
+    before_v, before_b = sc.versions_json(), dict(r.cache.builds)
+    sc.update({"camera": sc.camera.orbit(40, 5).to_json()})
+    r.render(sc, vol, 32, 32)
+    assert _delta(before_b, dict(r.cache.builds)) == {}
+    after = sc.versions_json()
+    assert [k for k in ("camera", "tf", "lights", "render") if after[k] != before_v[k]] == ["camera"]
+    assert after["light"] == before_v["light"]
+
+
+def test_slicing_shares_the_resources_and_rebuilds_like_the_ray_caster():
+    r = Renderer()
+    vol = make_synthetic({"kind": "phantom", "size": 32})
+    sc = Scene.from_json({"tf": {"preset": "ramp-grayscale"}}, default_camera=framing_camera(vol.extent))
+    r.render(sc, vol, 32, 32)
+    before = dict(r.cache.builds)
+    sc.update({"render": {"renderer": "slicing"}})
+    r.render(sc, vol, 32, 32)
+    # Same volume texture, LUT, bricks and empty-space map; two programs (slices, background).
+    assert _delta(before, dict(r.cache.builds)) == {"program": 2}
+    before = dict(r.cache.builds)
+    sc.update({"camera": sc.camera.orbit(30, 10).to_json()})
+    r.render(sc, vol, 32, 32)
+    assert _delta(before, dict(r.cache.builds)) == {}
+    tf = sc.tf.to_json()
+    tf["opacity_scale"] = 0.5
+    sc.update({"tf": tf})
+    r.render(sc, vol, 32, 32)
+    assert _delta(before, dict(r.cache.builds)) == {"tf_table": 1, "tf_lut": 1, "empty_space_map": 1}

@@ -281,3 +281,59 @@ def test_high_frequency_tf(renderer):
             for s in (2.0, 0.5, 0.125)]
     assert errs[0] > errs[1] > errs[2], errs
     assert errs[2] < 0.25 * errs[0]
+
+
+THREE_LIGHTS = [
+    # a red camera-space key light from the upper left, a green world-space point light, a blue rim light
+    {"id": "key", "type": "directional", "space": "camera", "direction": [0.5, -0.6, -1.0], "color": [1.0, 0.3, 0.2],
+     "intensity": 0.9},
+    {"id": "bulb", "type": "point", "space": "world", "position": [30.0, 10.0, 40.0], "color": [0.2, 1.0, 0.3],
+     "intensity": 0.7},
+    {"id": "rim", "type": "directional", "space": "world", "direction": [-1.0, 0.2, 0.3], "color": [0.3, 0.4, 1.0],
+     "intensity": 1.2},
+]
+
+
+def _lit(vol, step=0.5, **render):
+    render = {"shading": True, "step": step, "ert": 0.0, **render}
+    return Scene.from_json({"tf": ramp_tf(0.0, 1.0), "render": render, "lights": THREE_LIGHTS},
+                           default_camera=cam(vol))
+
+
+@pytest.mark.parametrize("gradients", ["on_the_fly", "precomputed"])
+def test_three_coloured_lights_match_the_reference(renderer, gradients):
+    """Blinn–Phong summed over a camera-space, a point and a world light: GL = float64, same samples."""
+    vol = ball(n=32)
+    sc = _lit(vol, gradients=gradients, jitter=True, seed=5)
+    img = renderer.render(sc, vol, W, H)
+    ref = render_reference(sc, vol, W, H)
+    m = error_metrics(img, ref)
+    assert m["max_abs"] < 5e-3 and m["rmse"] < 3e-4, m
+    # The lights' colours show: the headlight-only image differs by far more than the error.
+    head = Scene.from_json({"tf": ramp_tf(0.0, 1.0), "render": {"shading": True, "ert": 0.0, "gradients": gradients}},
+                           default_camera=cam(vol))
+    assert np.abs(render_reference(head, vol, W, H) - ref).max() > 0.1
+
+
+def test_slicing_shades_with_the_same_lights(renderer):
+    vol = ball(n=32)
+    sc = _lit(vol, step=0.25, renderer="slicing", jitter=False, gradients="on_the_fly")
+    img = renderer.render(sc, vol, W, H)
+    gt = render_reference(sc, vol, W, H, step=1 / 8, jitter="midpoint")
+    m = error_metrics(img, gt)
+    assert m["rmse"] < 2e-3 and m["max_abs"] < 0.03, m
+
+
+def test_a_light_edit_changes_the_image(renderer):
+    vol = ball(n=32)
+    sc = _lit(vol)
+    base = renderer.render(sc, vol, W, H)
+    lights = sc.to_json()["lights"]
+    edits = {"colour": ("key", "color", [0.0, 0.0, 1.0]), "move": ("bulb", "position", [-30.0, -10.0, 40.0]),
+             "intensity": ("rim", "intensity", 0.0)}
+    for what, (lid, key, value) in edits.items():
+        changed = [dict(lt, **({key: value} if lt["id"] == lid else {})) for lt in lights]
+        other = Scene.from_json({**sc.to_json(), "lights": changed})
+        img = renderer.render(other, vol, W, H)
+        assert np.abs(img - base).max() > 0.02, what
+        np.testing.assert_allclose(img, render_reference(other, vol, W, H), atol=5e-3)
