@@ -51,3 +51,20 @@ def test_bench_shading_rows(capsys):
     # Against the shaded reference both gradient sources beat leaving shading off.
     assert by["volserve-on_the_fly"]["rmse"] < by["volserve-unshaded"]["rmse"]
     assert by["volserve-precomputed"]["rmse"] < by["volserve-unshaded"]["rmse"]
+
+
+def test_bench_render_both_renderers_side_by_side(capsys):
+    """--renderer raycast,slicing: each renderer's error beside its time; slicing skips MIP."""
+    rows = bench_render.run(_args(renderer="raycast,slicing", compositing="extinction,mip"))
+    by = {(r["renderer"], r["compositing"]) for r in rows}
+    assert {("volserve", "extinction"), ("volserve-slicing", "extinction"), ("volserve", "mip")} <= by
+    assert ("volserve-slicing", "mip") not in by
+    assert {"volserve-interactive", "volserve-slicing-interactive"} <= {r["renderer"] for r in rows}
+    sl = next(r for r in rows if r["renderer"] == "volserve-slicing" and r["compositing"] == "extinction")
+    ray = next(r for r in rows if r["renderer"] == "volserve" and r["compositing"] == "extinction")
+    assert KEYS <= set(sl) and sl["algorithm"] == "slicing"
+    assert sl["rmse"] < 2 * ray["rmse"] + 1e-3
+    table = render_table(rows)
+    assert "volserve-slicing ms" in table and "(volserve-slicing)" in table
+    with pytest.raises(SystemExit):
+        bench_render.run(_args(renderer="splat"))

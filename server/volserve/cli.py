@@ -131,6 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--sizes", default="256,512")
     b.add_argument("--steps", default="0.5,1,2")
     b.add_argument("--compositing", default="extinction", help="comma-separated forms, e.g. extinction,alpha")
+    b.add_argument("--renderer", default="raycast", help="comma-separated renderers, e.g. raycast,slicing (bench render)")
     b.add_argument("--repeat", type=int, default=5)
     b.add_argument("--ref-pixels", type=int, default=2048, help="pixels sampled for the float64 reference")
     b.add_argument("--no-vtk", action="store_true")

@@ -4,6 +4,10 @@ Every row compares an image with the float64 ground truth (fine step, midpoint s
 a seeded random sample of pixels (``--ref-pixels``; integrating whole 512^2 images in
 float64 would take minutes per row). Timings are medians over ``--repeat`` frames after
 a warm-up frame, read-back included, on whatever GL the machine has.
+
+``--renderer raycast,slicing`` measures each renderer of the table on the same scenes
+(rows ``volserve`` for the ray caster, ``volserve-<name>`` for the others), skipping the
+compositing forms a renderer does not support.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import numpy as np
 from ..render.camera import framing_camera
 from ..render.reference import error_metrics, render_reference, sample_pixels
 from ..render.renderer import Renderer
+from ..render.renderers import RENDERERS
 from ..render.scene import Scene
 from ..render.transfer import reference_step, tf_table
 
@@ -31,12 +36,18 @@ BENCH_TF = {"points": [{"x": 0.0, "rgba": [0, 0, 0, 0]}, {"x": 0.25, "rgba": [0.
                        {"x": 0.6, "rgba": [1.0, 0.8, 0.6, 0.1]}, {"x": 1.0, "rgba": [1.0, 1.0, 1.0, 0.4]}]}
 
 
-def bench_scene(vol, compositing: str, step: float) -> Scene:
+def bench_scene(vol, compositing: str, step: float, renderer: str = "raycast") -> Scene:
     lo, hi = vol.value_range
     tf = {"points": [{"x": lo + p["x"] * (hi - lo), "rgba": p["rgba"]} for p in BENCH_TF["points"]],
           "domain": [lo, hi]}
-    return Scene.from_json({"tf": tf, "render": {"compositing": compositing, "step": step, "jitter": False}},
+    return Scene.from_json({"tf": tf, "render": {"renderer": renderer, "compositing": compositing, "step": step,
+                                                 "jitter": False}},
                            default_camera=framing_camera(vol.extent))
+
+
+def row_label(renderer: str) -> str:
+    """Row names: the ray caster keeps ``volserve`` (earlier tables and the VTK ratio use it)."""
+    return "volserve" if renderer == "raycast" else f"volserve-{renderer}"
 
 
 def _time(fn, repeat: int) -> list[float]:
@@ -56,6 +67,10 @@ def run(args) -> list[dict]:
     compositings = [c.strip() for c in str(args.compositing).split(",")]
     sizes = [int(s) for s in str(args.sizes).split(",")]
     steps = [float(s) for s in str(args.steps).split(",")]
+    names = [r.strip() for r in str(getattr(args, "renderer", None) or "raycast").split(",")]
+    for name in names:
+        if name not in RENDERERS:
+            raise SystemExit(f"bench render: unknown renderer {name!r}; expected some of {sorted(RENDERERS)}")
     use_vtk = not args.no_vtk and vtk_peer.available()
     renderer = Renderer()
     rows: list[dict] = []
@@ -72,26 +87,25 @@ def run(args) -> list[dict]:
                        for c in dict.fromkeys("extinction" if c == "alpha" else c for c in compositings)}
                 for step, comp in [(s_, c_) for s_ in steps for c_ in compositings]:
                     gt = gts["extinction" if comp == "alpha" else comp]
-                    sc = bench_scene(vol, comp, step)
                     base = {"dataset": vol.name, "dims": list(vol.dims), "width": size, "height": size, "step": step,
                             "compositing": comp, "ref_pixels": len(pix)}
-                    img = None
-
-                    def ours():
-                        nonlocal img
-                        img = renderer.render(sc, vol, size, size)
-                    t = _time(ours, args.repeat)
-                    ours = {"renderer": "volserve", **base, "ms_median": statistics.median(t),
-                            **error_metrics(img[pix[:, 1], pix[:, 0]], gt)}
-                    rows.append(ours)
-                    emit(ours, args)
+                    ours = None
+                    for name in names:
+                        if comp not in RENDERERS[name].compositing:
+                            continue
+                        row = _ours(renderer, bench_scene(vol, comp, step, name), vol, size, pix, gt, args.repeat)
+                        row = {"renderer": row_label(name), "algorithm": name, **base, **row}
+                        ours = row if ours is None or name == "raycast" else ours
+                        rows.append(row)
+                        emit(row, args)
+                    sc = bench_scene(vol, comp, step)
                     if comp == compositings[0]:  # the floor does not depend on the compositing form
                         tf_ = _time(lambda: renderer.render(sc, vol, size, size, floor=True), args.repeat)
                         rows.append({"renderer": "floor", **base, "ms_median": statistics.median(tf_),
                                      "rmse": None, "max_abs": None, "psnr": None})
                         emit(rows[-1], args)
                     # VTK composites opacity-corrected alpha = our extinction form (module docstring).
-                    if pool is not None and comp == "extinction":
+                    if pool is not None and comp == "extinction" and ours is not None:
                         table = tf_table(sc.tf, vol)
                         times, vimg, _ = pool.submit(vtk_peer.render_vtk, vol.data, vol.spacing, table.rgba,
                                                      table.domain, sc.camera.to_json(), size, size,
@@ -101,19 +115,33 @@ def run(args) -> list[dict]:
                                      "ratio_vtk_over_volserve": statistics.median(times) / ours["ms_median"]})
                         emit(rows[-1], args)
             # The interactive-quality frame the service streams while the camera moves.
-            sc = bench_scene(vol, compositings[0], 0.5)
             size = max(sizes)
-            t = _time(lambda: renderer.render(sc, vol, size, size, interactive=True), args.repeat)
-            opts = sc.render.interactive
-            rows.append({"renderer": "volserve-interactive", "dataset": vol.name, "dims": list(vol.dims),
-                         "width": round(size * opts.scale), "height": round(size * opts.scale), "step": opts.step,
-                         "compositing": compositings[0], "ms_median": statistics.median(t),
-                         "rmse": None, "max_abs": None, "psnr": None})
-            emit(rows[-1], args)
+            for name in names:
+                if compositings[0] not in RENDERERS[name].compositing:
+                    continue
+                sc = bench_scene(vol, compositings[0], 0.5, name)
+                t = _time(lambda: renderer.render(sc, vol, size, size, interactive=True), args.repeat)
+                opts = sc.render.interactive
+                rows.append({"renderer": f"{row_label(name)}-interactive", "algorithm": name, "dataset": vol.name,
+                             "dims": list(vol.dims), "width": round(size * opts.scale),
+                             "height": round(size * opts.scale), "step": opts.step, "compositing": compositings[0],
+                             "ms_median": statistics.median(t), "rmse": None, "max_abs": None, "psnr": None})
+                emit(rows[-1], args)
     finally:
         if pool is not None:
             pool.shutdown()
     return rows
+
+
+def _ours(renderer: Renderer, sc: Scene, vol, size: int, pix, gt, repeat: int) -> dict:
+    """Median time of one renderer's frame and its error on the sampled pixels."""
+    img = None
+
+    def frame():
+        nonlocal img
+        img = renderer.render(sc, vol, size, size)
+    t = _time(frame, repeat)
+    return {"ms_median": statistics.median(t), **error_metrics(img[pix[:, 1], pix[:, 0]], gt)}
 
 
 def emit(row: dict, args) -> None:

@@ -15,13 +15,17 @@ def render_table(rows: list[dict]) -> str:
     groups: dict[tuple, dict[str, dict]] = defaultdict(dict)
     inter = []
     for r in rows:
-        if r["renderer"] == "volserve-interactive":
+        if r["renderer"].endswith("-interactive"):
             inter.append(r)
             continue
         groups[(r["dataset"], tuple(r["dims"]), r["width"], r["step"])].setdefault(r["renderer"], {})[r["compositing"]] = r
     out = ["| dataset | image | step | volserve ms | RMSE | max abs | PSNR | VTK ms | VTK RMSE | VTK max abs | VTK/volserve time | floor ms |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     comps = sorted({c for g in groups.values() for c in g.get("volserve", {})})
+    others = sorted({r["renderer"] for r in rows if r.get("algorithm") not in (None, "raycast")
+                     and not r["renderer"].endswith("-interactive")})
+    if others:
+        return renderers_table(groups, ["volserve", *others], inter)
     if comps != ["extinction"]:
         return compositing_table(groups, comps, inter)
     for (ds, dims, w, step), g in groups.items():
@@ -41,7 +45,9 @@ def _interactive(inter: list[dict]) -> list[str]:
         return []
     out = ["", "| interactive frame | image | step | ms |", "|---|---|---|---|"]
     for r in inter:
-        out.append(f"| {r['dataset']} {'×'.join(map(str, r['dims']))} | {r['width']}² | {r['step']} | {r['ms_median']:.1f} |")
+        who = "" if r["renderer"] == "volserve-interactive" else f" ({r['renderer'][:-len('-interactive')]})"
+        out.append(f"| {r['dataset']} {'×'.join(map(str, r['dims']))}{who} | {r['width']}² | {r['step']} | "
+                   f"{r['ms_median']:.1f} |")
     return out
 
 
@@ -55,6 +61,20 @@ def compositing_table(groups: dict, comps: list[str], inter: list[dict]) -> str:
             r = g.get("volserve", {}).get(c, {})
             cells += [_f(r.get("ms_median"), ".1f"), _f(r.get("rmse"), ".2e"), _f(r.get("max_abs"), ".3f")]
         out.append(f"| {ds} {'×'.join(map(str, dims))} | {w}² | {step} | " + " | ".join(cells) + " |")
+    return "\n".join(out + _interactive(inter))
+
+
+def renderers_table(groups: dict, names: list[str], inter: list[dict]) -> str:
+    """``--renderer raycast,slicing``: per configuration and compositing form, each renderer's time and error."""
+    head = "| dataset | image | step | compositing | " + " | ".join(f"{n} ms | {n} RMSE" for n in names) + " |"
+    out = [head, "|" + "---|" * (4 + 2 * len(names))]
+    for (ds, dims, w, step), g in groups.items():
+        for c in sorted({c for n in names for c in g.get(n, {})}):
+            cells = []
+            for n in names:
+                r = g.get(n, {}).get(c, {})
+                cells += [_f(r.get("ms_median"), ".1f"), _f(r.get("rmse"), ".2e")]
+            out.append(f"| {ds} {'×'.join(map(str, dims))} | {w}² | {step} | {c} | " + " | ".join(cells) + " |")
     return "\n".join(out + _interactive(inter))
 
 
