@@ -12,7 +12,7 @@ from gateway_helpers import start_server
 from volserve.net.limits import Limits
 from volserve_client import (AsyncClient, Client, FileNotFound, Frame, InvalidParams, PathOutsideDataDir,
                              RpcError, UnknownId, UploadError)
-from volserve_client.client import Hello, Scene, SceneVersion, Volume, VolumeInfo
+from volserve_client.client import Hello, Scene, SceneVersion, TfSample, Volume, VolumeInfo
 
 BG = [0.1, 0.2, 0.3, 0.4]
 
@@ -77,6 +77,28 @@ def test_typed_results(server):
             with pytest.raises(UnknownId):
                 await c.get_scene(scene)
             await c.close_volume(vol)
+    run(go())
+
+
+def test_tf_sample_is_the_servers_tf(server):
+    """tf.sample: the server evaluates the TF (basis function, colormap) over the domain; the client draws it."""
+    async def go():
+        async with AsyncClient.connect(server.url) as c:
+            vol = await c.open_volume(path="tiny.npy")                      # values 0..119
+            ramp = {"preset": "ramp-grayscale"}                            # opacity ramp over the upper 80%, grey
+            s = await c.tf_sample(ramp, volume=vol, n=17)
+            assert isinstance(s, TfSample) and s.n == 17 and s.domain == (0.0, 119.0)
+            np.testing.assert_allclose(s.values, np.linspace(0, 119, 17), atol=1e-6)
+            assert s.color.shape == (17, 3) and s.opacity.shape == (17,)
+            assert np.allclose(s.color[:, 0], s.color[:, 1]) and np.allclose(s.color[:, 1], s.color[:, 2])
+            assert s.opacity[0] == 0 and s.opacity[-1] > 0 and (np.diff(s.opacity) >= -1e-6).all()
+            bare = await c.tf_sample(ramp)                                  # no volume, no tf.domain: [0, 1], n 256
+            assert bare.domain == (0.0, 1.0) and bare.n == 256
+            part = await c.tf_sample(ramp, volume=vol, n=5, domain=(0, 59.5))  # a window of the same TF
+            np.testing.assert_allclose(part.opacity, s.opacity[:9:2], atol=1e-5)
+            with pytest.raises(InvalidParams) as e:
+                await c.tf_sample(ramp, n=1)
+            assert e.value.path == "/params/n"
     run(go())
 
 

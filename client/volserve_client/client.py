@@ -527,10 +527,16 @@ class AsyncClient:
 
     # -- frames ----------------------------------------------------------------------
     async def render(self, scene: Scene | str, width: int, height: int, format: str = "raw",
-                     quality: int = 90, timeout: float | None = None) -> Frame:
-        """One still (``scene.render``). The binary frame arrives before the result; both end up in the Frame."""
-        rid, result = await self._request("scene.render", {"scene": _id(scene), "width": width, "height": height,
-                                                     "format": format, "quality": quality}, timeout)
+                     quality: int | None = None, timeout: float | None = None) -> Frame:
+        """One still (``scene.render``). The binary frame arrives before the result; both end up in the Frame.
+
+        ``format`` defaults to ``raw`` here (exact float pixels, no decoder needed); ``quality``
+        (JPEG) left out takes the server's default.
+        """
+        params: dict[str, Any] = {"scene": _id(scene), "width": width, "height": height, "format": format}
+        if quality is not None:
+            params["quality"] = quality
+        rid, result = await self._request("scene.render", params, timeout)
         frame = self._request_frames.pop(rid, None)
         if frame is None:
             raise RpcError(f"scene.render {rid}: result arrived without its frame")

@@ -112,7 +112,7 @@ class Client:
         self._run(self._client.delete_scene(scene))
 
     def render(self, scene: Scene | str, width: int, height: int, format: str = "raw",
-               quality: int = 90) -> Frame:
+               quality: int | None = None) -> Frame:
         return self._run(self._client.render(scene, width, height, format, quality))
 
     def subscribe(self, scene: Scene | str, width: int, height: int, format: str = "jpeg",
