@@ -150,3 +150,30 @@ def test_slicing_shares_the_resources_and_rebuilds_like_the_ray_caster():
     sc.update({"tf": tf})
     r.render(sc, vol, 32, 32)
     assert _delta(before, dict(r.cache.builds)) == {"tf_table": 1, "tf_lut": 1, "empty_space_map": 1}
+
+
+def test_engine_rebuilds_the_scene_from_the_wire_and_keys_on_the_gateways_versions():
+    from volserve.render.engine import Engine
+    from volserve.render.nodes import FrameTarget
+    eng = Engine()
+    spec = {"synthetic": {"kind": "sphere", "size": 16}}
+    parts = Scene.from_json({}, default_camera=framing_camera(np.full(3, 15.0))).to_json()
+    versions = {"camera": 900001, "tf": 900002, "lights": 900003, "render": 900004, "light": {"l1": 900003}}
+
+    def render(parts, versions, scene_id="s1"):
+        before = dict(eng.renderer.cache.builds)
+        eng.render({"scene_id": scene_id, "volume": {"key": "k", "spec": spec}, "scene": parts, "versions": versions,
+                    "width": 16, "height": 16, "format": "raw"})
+        return _delta(before, dict(eng.renderer.cache.builds))
+
+    assert render(parts, versions)["volume_texture"] == 1
+    assert not hasattr(eng, "scenes"), "the engine keeps no per-scene copy"
+    assert render(parts, versions) == {}
+    assert render(parts, versions, scene_id="s2") == {}, "equal versions are equal resources"
+    cam = Scene.from_json(parts).camera.orbit(20, 0).to_json()
+    assert render({**parts, "camera": cam}, {**versions, "camera": 900005}) == {}
+    tf = {**parts["tf"], "opacity_scale": 0.5}
+    assert render({**parts, "tf": tf}, {**versions, "tf": 900006}) == {"tf_table": 1, "tf_lut": 1, "empty_space_map": 1}
+    eng.drop_volume("k")
+    left = list(eng.renderer.cache._entries)
+    assert left and all(n.kind in ("program", "frame_target") for n in left) and FrameTarget(16, 16) in left

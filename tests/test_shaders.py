@@ -41,7 +41,8 @@ def test_all_raycast_variants_compile(renderer):
         extras = [{}] if comp in ("MIP", "MINIP", "AVERAGE") else [
             dict(x) for x in itertools.chain.from_iterable(
                 itertools.combinations([("SHADING", True), ("SKIP_EMPTY", True)], r) for r in range(3))]
-        extras += [{"SHADING": True, "GRADIENT_PRECOMPUTED": True}] if comp in ("EXTINCTION", "ALPHA") else []
+        extras += [{"SHADING": True, "GRADIENT_PRECOMPUTED": True, "N_LIGHTS": 3},
+                   {"SHADING": True, "N_LIGHTS": 1}] if comp in ("EXTINCTION", "ALPHA") else []
         for extra in extras:
             for planes in (0, 3):
                 defs = {f"COMPOSITING_{comp}": True, **extra}
@@ -51,3 +52,19 @@ def test_all_raycast_variants_compile(renderer):
                 n += 1
     ctx.program(vertex_shader=vert, fragment_shader=source("raycast.frag", {"FLOOR": True})).release()
     assert n >= 20
+
+
+def test_all_slicing_variants_compile(renderer):
+    ctx = renderer.ctx
+    vert = source("slicing.vert")
+    n = 0
+    for comp in ("EXTINCTION", "ALPHA"):
+        for extra in ({}, {"SKIP_EMPTY": True}, {"SHADING": True, "N_LIGHTS": 2},
+                      {"SHADING": True, "GRADIENT_PRECOMPUTED": True, "SKIP_EMPTY": True, "N_LIGHTS": 0}):
+            for planes in (0, 2):
+                defs = {f"COMPOSITING_{comp}": True, **extra, **({"N_CLIP_PLANES": planes} if planes else {})}
+                ctx.program(vertex_shader=vert, fragment_shader=source("slicing.frag", defs)).release()
+                n += 1
+    ctx.program(vertex_shader=source("fullscreen.vert"), fragment_shader=source("background.frag")).release()
+    assert n == 16
+    assert "Eq. 2.28" in (SHADER_DIR / "slicing.frag").read_text().splitlines()[0]
