@@ -9,6 +9,7 @@ import numpy as np
 
 from ..model import Volume, VolumeError
 from .common import library_errors, make_volume, require_file, spacing_or_default
+from . import mapped
 
 
 def read_npy(path: str | Path, spacing: Sequence[float] | None = None) -> Volume:
@@ -20,7 +21,8 @@ def read_npy(path: str | Path, spacing: Sequence[float] | None = None) -> Volume
     path = Path(path)
     require_file(path)
     with library_errors(path, "NumPy data"):
-        loaded = np.load(str(path), allow_pickle=False)
+        # .npy maps (no copy unless the dtype needs converting); .npz members are read.
+        loaded = np.load(str(path), allow_pickle=False, mmap_mode="r" if mapped.ENABLED else None)
         if isinstance(loaded, np.lib.npyio.NpzFile):
             with loaded:
                 names = list(loaded.files)

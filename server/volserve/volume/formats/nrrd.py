@@ -10,6 +10,7 @@ import numpy as np
 from ..model import Volume, VolumeError
 from ..paths import side_file
 from .common import library_errors, make_volume, require_file, spacing_or_default
+from .mapped import map_nrrd
 
 
 # Scalar types NRRD defines ("type:" field of the format spec), in all their spellings;
@@ -115,7 +116,10 @@ def read_nrrd(path: str | Path) -> Volume:
             header.pop("datafile", None)
             header["data file"] = str(data_file)
         with library_errors(path, "NRRD voxels"):
-            data = pynrrd.read_data(header, fh, str(path), index_order="C")
+            # encoding raw: a map of the file (attached or detached); compressed or unusual: pynrrd reads.
+            data = map_nrrd(header, fh, data_file)
+            if data is None:
+                data = pynrrd.read_data(header, fh, str(path), index_order="C")
     if data.ndim > 3:
         # Drop singleton non-spatial axes; anything else (RGB, vectors) is not a scalar volume.
         if sum(n != 1 for n in data.shape) != 3:

@@ -11,6 +11,7 @@ import numpy as np
 from ..model import Volume, VolumeError
 from .common import library_errors, make_volume, require_file, spacing_or_default
 from .dtypes import parse_endian, parse_type
+from .mapped import map_voxels
 
 # Open SciVis / klacansky naming: "bonsai_256x256x256_uint8.raw".
 _NAME_PATTERN = re.compile(r"(\d+)x(\d+)x(\d+)_(u?int(?:8|16|32)|float(?:32|64)?)", re.IGNORECASE)
@@ -60,6 +61,8 @@ def read_raw(path: str | Path, dims: Sequence[int], dtype: str = "u1", endian: s
             f"{f' after offset {offset}' if offset else ''}, the file has {actual} bytes"
         )
     with library_errors(path, "raw voxels"):
-        data = np.fromfile(path, dtype=dt, count=nx * ny * nz, offset=offset).reshape(nz, ny, nx)
+        data = map_voxels(path, dt, (nz, ny, nx), offset)  # no copy unless dtype/endian need converting
+        if data is None:
+            data = np.fromfile(path, dtype=dt, count=nx * ny * nz, offset=offset).reshape(nz, ny, nx)
     # A user-given spacing is validated strictly by Volume; only an absent one defaults to 1.
     return make_volume(data, spacing_or_default(None, path) if spacing is None else spacing, path)
