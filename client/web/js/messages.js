@@ -44,3 +44,11 @@ export class Messages {
 
   get errorCount() { return this.box.querySelectorAll('.msg.error').length; }
 }
+
+/** The text shown for a failure: the context, the server's message and code, and its error id. */
+export function describeError(e, context) {
+  const code = e && e.code !== undefined && typeof e.code === 'number' && e.name === 'RpcError' ? ` (code ${e.code})` : '';
+  const extra = e && e.data && e.data.error_id ? ` [error id ${e.data.error_id}]` : '';
+  const text = e && e.message ? e.message : String(e);
+  return `${context}: ${text}${code}${extra}`;
+}

@@ -1,0 +1,110 @@
+// The dataset picker (files and synthetic kinds from volume.list) and the TF preset picker
+// (tf.presets), with the rule for which preset suits a volume.
+
+import { fmtBytes } from './stats.js';
+
+const $ = (id) => document.getElementById(id);
+
+/** 'file:PATH' or 'synthetic:KIND' for a dataset {path} or {synthetic: {kind}}. */
+export function datasetKey(ds) {
+  if (!ds) return '';
+  if (ds.path) return `file:${ds.path}`;
+  if (ds.synthetic) return `synthetic:${ds.synthetic.kind}`;
+  return '';
+}
+
+export function datasetFromKey(key) {
+  if (key.startsWith('file:')) return { path: key.slice(5) };
+  if (key.startsWith('synthetic:')) return { synthetic: { kind: key.slice(10) } };
+  return null;
+}
+
+/** The name a person knows a dataset by. */
+export const datasetName = (ds) => datasetKey(ds).replace(/^\w+:/, '');
+
+export class DatasetPicker {
+  /** @param {{onPick: (ds: object) => void}} handlers */
+  constructor({ onPick }) {
+    this.sel = $('dataset');
+    this.files = [];
+    this.synthetic = [];
+    this.sel.addEventListener('change', (e) => {
+      const ds = datasetFromKey(e.target.value);
+      if (ds) onPick(ds);
+    });
+  }
+
+  /** volume.list's answer: {datasets: [{path, name, bytes}], synthetic: [{kind, description}]}. */
+  fill(list, current) {
+    this.files = list.datasets || [];
+    this.synthetic = list.synthetic || [];
+    const sel = this.sel;
+    sel.replaceChildren();
+    const group = (label, items) => {
+      if (!items.length) return;
+      const g = document.createElement('optgroup');
+      g.label = label;
+      g.append(...items);
+      sel.append(g);
+    };
+    group('Files', this.files.map((d) => {
+      const o = new Option(`${d.name || d.path}${d.bytes ? ` (${fmtBytes(d.bytes)})` : ''}`, `file:${d.path}`);
+      o.title = d.path;
+      return o;
+    }));
+    group('Synthetic', this.synthetic.map((s) => new Option(`${s.kind}${s.description ? ' — ' + s.description : ''}`, `synthetic:${s.kind}`)));
+    sel.disabled = !sel.options.length;
+    if (current) this.select(current);
+  }
+
+  /** The first file, else the first synthetic kind, else null. */
+  first() {
+    if (this.files.length) return { path: this.files[0].path };
+    if (this.synthetic.length) return { synthetic: { kind: this.synthetic[0].kind } };
+    return null;
+  }
+
+  select(ds) {
+    const key = datasetKey(ds);
+    if (![...this.sel.options].some((o) => o.value === key)) this.sel.add(new Option(datasetName(ds), key));
+    this.sel.value = key;
+  }
+
+  set busy(on) { this.sel.disabled = on || !this.sel.options.length; }
+}
+
+/** A preset suits a volume when it follows the value range, or the data spans most of its fixed domain. */
+export function presetFits(preset, info) {
+  const d = preset.tf && preset.tf.domain;
+  if (!d) return true;
+  const [lo, hi] = info.value_range || [0, 1];
+  const overlap = Math.min(hi, d[1]) - Math.max(lo, d[0]);
+  return overlap > 0.5 * (d[1] - d[0]) && overlap > 0.5 * (hi - lo);
+}
+
+export class PresetPicker {
+  /** @param {{onPick: (name: string) => void}} handlers */
+  constructor({ onPick }) {
+    this.sel = $('preset');
+    this.presets = [];
+    this.sel.addEventListener('change', (e) => { if (e.target.value) onPick(e.target.value); });
+  }
+
+  /** tf.presets' answer: [{name, description, tf, render?}]. */
+  fill(presets, current = '') {
+    this.presets = presets;
+    this.sel.replaceChildren(new Option('(custom)', ''), ...presets.map((p) => {
+      const o = new Option(p.name, p.name);
+      if (p.description) o.title = p.description;
+      return o;
+    }));
+    this.show(current);
+  }
+
+  show(name) { this.sel.value = name || ''; }
+
+  byName(name) { return this.presets.find((p) => p.name === name) || null; }
+
+  /** A preset with a fixed domain (e.g. Hounsfield units) that this volume's values span, if any. */
+  fitting(info) { return this.presets.find((p) => p.tf && p.tf.domain && presetFits(p, info)) || null; }
+}

@@ -1,0 +1,248 @@
+// The "Lights" panel: the scene's lights as the server holds them (ids from the server), add
+// one of each type the server offers up to limits.max_lights, select one to move it (a
+// directional light by two angles or on the sphere, a point light by its position), colour it,
+// set its intensity and space (world or camera), or delete it. Every edit hands the whole list
+// to onChange: scene.update replaces `lights` whole (proto/README.md).
+
+import { DirectionSphere, anglesOfDirection, directionFromAngles, toView, fromView,
+  cameraToWorldPoint, worldToCameraPoint } from './lightsphere.js';
+import { normalize } from './camera.js';
+
+const clone = (v) => JSON.parse(JSON.stringify(v));
+const r6 = (v) => Math.round(v * 1e6) / 1e6 + 0;
+const toHex = (rgb) => '#' + rgb.slice(0, 3).map((c) => Math.round(Math.min(1, Math.max(0, c)) * 255).toString(16).padStart(2, '0')).join('');
+const fromHex = (hex) => [1, 3, 5].map((i) => r6(parseInt(hex.slice(i, i + 2), 16) / 255));
+// Where a new light goes, in camera space, so that adding one visibly changes the picture: a
+// directional light from the upper left (the default light is the headlight), a point light
+// above and right of the eye at the volume's half diagonal.
+const NEW_FROM = normalize([-0.6, 0.6, 0.5]);
+const NEW_POINT = [1, 1, 0];
+
+export class LightsPanel {
+  /**
+   * @param {HTMLElement} root the panel's section
+   * @param {{onChange: (lights: object[], opts: {interacting: boolean}) => void,
+   *          view: () => {basis: object, eye: number[]}, size: () => number}} deps
+   *   view gives the camera's basis {forward, right, up} and position; size the volume's half diagonal.
+   */
+  constructor(root, { onChange, view, size }) {
+    this.root = root;
+    this.onChange = onChange;
+    this.view = view;
+    this.size = size;
+    this.q = (sel) => root.querySelector(sel);
+    this.lights = [];
+    this.selectedId = null;
+    this.pendingAdd = null; // ids before an add: the new light is the one the server adds
+    this.maxLights = Infinity;
+    this.types = [];
+    this.spaces = [];
+    this.sphere = new DirectionSphere(this.q('#light-sphere'), {
+      onDrag: (viewDir, interacting) => this._edit((l) => {
+        l.direction = normalize(fromView(viewDir, l.space, this.view().basis)).map(r6);
+      }, interacting),
+    });
+    this._bind();
+    this._render();
+  }
+
+  /** The light types and spaces the server offers, and how many lights a scene may have. */
+  setCapabilities(caps) {
+    this.types = caps.lightTypes;
+    this.spaces = caps.lightSpaces;
+    this.maxLights = caps.maxLights;
+    this.caps = caps;
+    const add = this.q('#light-add');
+    add.replaceChildren(...this.types.map((t) => {
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.dataset.lightType = t;
+      b.textContent = `+ ${t}`;
+      b.addEventListener('click', () => this.add(t));
+      return b;
+    }));
+    const space = this.q('#light-space');
+    space.replaceChildren(...this.spaces.map((s) => new Option(s, s)));
+    this._render();
+  }
+
+  /** Adopt the scene's lights (normalised by the server: ids, defaults). Does not call onChange. */
+  setLights(lights) {
+    const before = this.pendingAdd;
+    this.lights = Array.isArray(lights) ? clone(lights) : [];
+    if (before) {
+      const added = this.lights.find((l) => !before.has(l.id));
+      if (added) this.selectedId = added.id;
+      this.pendingAdd = null;
+    }
+    if (!this.lights.some((l) => l.id === this.selectedId)) this.selectedId = this.lights.length ? this.lights[0].id : null;
+    this._render();
+  }
+
+  /** Lights shade only with render.shading on: say so beside them. */
+  setShading(on) {
+    this.q('#light-note').textContent = on ? '' : 'Shading is off: lights change nothing until it is on (Rendering).';
+    this.root.classList.toggle('unlit', !on);
+  }
+
+  get selected() { return this.lights.find((l) => l.id === this.selectedId) || null; }
+
+  /** The camera moved: a world-space light moves on the sphere. */
+  cameraMoved() {
+    const l = this.selected;
+    if (l && l.type === 'directional' && l.space === 'world') this._showSphere(l);
+  }
+
+  add(type) {
+    if (this.lights.length >= this.maxLights) return;
+    const { basis, eye } = this.view();
+    const light = this.caps.newLight(type);
+    const space = light.space || 'camera';
+    if (type === 'directional') {
+      light.direction = normalize(fromView(NEW_FROM.map((c) => -c), space, basis)).map(r6);
+    } else if (type === 'point') {
+      const p = NEW_POINT.map((c) => c * this.size());
+      light.position = (space === 'world' ? cameraToWorldPoint(p, eye, basis) : p).map(r6);
+    }
+    this.pendingAdd = new Set(this.lights.map((l) => l.id));
+    this.lights.push(light);
+    this._emit(false);
+  }
+
+  remove(id) {
+    this.lights = this.lights.filter((l) => l.id !== id);
+    if (this.selectedId === id) this.selectedId = this.lights.length ? this.lights[0].id : null;
+    this._emit(false);
+  }
+
+  _edit(fn, interacting) {
+    const l = this.selected;
+    if (!l) return;
+    fn(l);
+    this._emit(interacting);
+  }
+
+  _emit(interacting) {
+    this._render();
+    this.onChange(clone(this.lights), { interacting });
+  }
+
+  /** Change a light's space keeping it where it is now (by the camera as it looks now). */
+  _setSpace(l, space) {
+    if (l.space === space) return;
+    const { basis, eye } = this.view();
+    if (Array.isArray(l.direction)) {
+      const v = toView(l.direction, l.space, basis); // view frame = camera space
+      l.direction = normalize(fromView(v, space, basis)).map(r6);
+    }
+    if (Array.isArray(l.position)) {
+      l.position = (space === 'world' ? cameraToWorldPoint(l.position, eye, basis) : worldToCameraPoint(l.position, eye, basis)).map(r6);
+    }
+    l.space = space;
+  }
+
+  _bind() {
+    const num = (id) => this.q(id);
+    const angles = () => this._edit((l) => {
+      const az = Number(num('#light-azimuth').value);
+      const el = Number(num('#light-elevation').value);
+      if (Number.isFinite(az) && Number.isFinite(el)) l.direction = directionFromAngles(az, Math.max(-90, Math.min(90, el)));
+    }, false);
+    num('#light-azimuth').addEventListener('change', angles);
+    num('#light-elevation').addEventListener('change', angles);
+    for (const [k, id] of ['#light-x', '#light-y', '#light-z'].entries()) {
+      num(id).addEventListener('change', () => this._edit((l) => {
+        const v = Number(num(id).value);
+        if (Number.isFinite(v)) l.position = l.position.map((c, i) => (i === k ? r6(v) : c));
+      }, false));
+    }
+    this.q('#light-color').addEventListener('input', (e) => this._edit((l) => { l.color = fromHex(e.target.value); }, false));
+    const intensity = this.q('#light-intensity');
+    intensity.addEventListener('input', () => this._edit((l) => { l.intensity = r6(Number(intensity.value)); }, true));
+    intensity.addEventListener('change', () => this._edit((l) => { l.intensity = r6(Number(intensity.value)); }, false));
+    this.q('#light-space').addEventListener('change', (e) => this._edit((l) => this._setSpace(l, e.target.value), false));
+  }
+
+  _showSphere(l) {
+    this.sphere.set(toView(l.direction, l.space, this.view().basis), l.color);
+  }
+
+  _render() {
+    const list = this.q('#light-list');
+    list.replaceChildren(...this.lights.map((l, i) => {
+      const li = document.createElement('li');
+      li.className = 'light-item';
+      li.dataset.lightId = l.id || '';
+      li.setAttribute('aria-selected', String(l.id !== undefined && l.id === this.selectedId));
+      const pick = document.createElement('button');
+      pick.type = 'button';
+      pick.className = 'light-pick';
+      const sw = document.createElement('span');
+      sw.className = 'swatch';
+      sw.style.background = toHex(l.color || [1, 1, 1]);
+      sw.style.opacity = String(Math.min(1, 0.35 + 0.65 * Math.min(1, (l.intensity ?? 1) / 1.5)));
+      const name = document.createElement('span');
+      name.className = 'light-name';
+      name.textContent = l.id || 'new';
+      const what = document.createElement('span');
+      what.className = 'light-what';
+      what.textContent = `${l.type} · ${l.space || ''}${l.intensity !== undefined ? ` · ${Number(l.intensity).toFixed(2)}` : ''}`;
+      pick.append(sw, name, what);
+      pick.title = `Edit light ${l.id || i + 1}`;
+      pick.addEventListener('click', () => { if (l.id) { this.selectedId = l.id; this._render(); } });
+      const del = document.createElement('button');
+      del.type = 'button';
+      del.className = 'light-delete small';
+      del.textContent = '×';
+      del.setAttribute('aria-label', `Delete light ${l.id || i + 1}`);
+      del.title = 'Delete this light';
+      del.disabled = !l.id;
+      del.addEventListener('click', () => this.remove(l.id));
+      li.append(pick, del);
+      return li;
+    }));
+    const full = this.lights.length >= this.maxLights;
+    for (const b of this.q('#light-add').querySelectorAll('button')) {
+      b.disabled = full || this.pendingAdd !== null;
+      b.title = full ? `A scene has at most ${this.maxLights} lights (server limit)` : `Add a ${b.dataset.lightType} light`;
+    }
+    const limit = Number.isFinite(this.maxLights) ? ` / ${this.maxLights}` : '';
+    this.q('#light-count').textContent = `${this.lights.length}${limit}`;
+    this.q('#light-empty').hidden = this.lights.length > 0;
+
+    const l = this.selected;
+    const edit = this.q('#light-edit');
+    edit.hidden = !l;
+    if (!l) { this.sphere.disable(); return; }
+    this.q('#light-edit-title').textContent = `Light ${l.id}`;
+    const dir = l.type === 'directional' || Array.isArray(l.direction);
+    this.q('#light-direction').hidden = !dir;
+    this.q('#light-position').hidden = !Array.isArray(l.position);
+    if (dir && Array.isArray(l.direction)) {
+      const { azimuth, elevation } = anglesOfDirection(l.direction);
+      this._setValue('#light-azimuth', azimuth.toFixed(1));
+      this._setValue('#light-elevation', elevation.toFixed(1));
+      this._showSphere(l);
+    }
+    if (Array.isArray(l.position)) {
+      const step = String(+(this.size() / 20).toPrecision(2));
+      ['#light-x', '#light-y', '#light-z'].forEach((id, k) => {
+        this.q(id).step = step;
+        this._setValue(id, String(+Number(l.position[k]).toPrecision(6)));
+      });
+    }
+    this.q('#light-color').value = toHex(l.color || [1, 1, 1]);
+    const intensity = Number(l.intensity ?? 1);
+    this.q('#light-intensity').value = String(intensity);
+    this.q('#light-intensity-out').value = intensity.toFixed(2);
+    const space = this.q('#light-space');
+    if (l.space && ![...space.options].some((o) => o.value === l.space)) space.add(new Option(l.space, l.space));
+    space.value = l.space || '';
+  }
+
+  /** Set an input's value unless the person is typing in it. */
+  _setValue(sel, v) {
+    const el = this.q(sel);
+    if (document.activeElement !== el) el.value = v;
+  }
+}
