@@ -246,6 +246,12 @@ def test_viewer_frames_drag_preset_screenshot(app, artifacts_dir: Path) -> None:
     shot = decode_image(app.last_saved.read_bytes())
     assert shot.shape[:2] == (2 * h, 2 * w), shot.shape
 
+    # 4b. a refused edit: the error is shown and the panel goes back to what the server holds
+    step = app.render["step"]
+    app._set_render(step=-1.0)
+    assert pump(app, 10, lambda: "step" in app.message_var.get()), app.message_var.get()
+    assert pump(app, 10, lambda: app.render["step"] == step and app.step_var.get() == step), app.render
+
     # 5. a server error lands in the status line, not in a traceback
     app.open_dataset("no/such/file.nrrd")
     assert pump(app, 10, lambda: "no/such/file.nrrd" in app.message_var.get())

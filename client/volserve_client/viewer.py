@@ -388,6 +388,19 @@ class Link:
             except Exception as e:  # noqa: BLE001
                 if gen == self._gen:
                     self.events.put(("error", f"scene.update: {describe_error(e)}"))
+                    await self._resync(gen)
+
+    async def _resync(self, gen: int) -> None:
+        """After a refused update, show the scene the server still has (the panel must not lie)."""
+        try:
+            assert self.client is not None and self.scene_id is not None
+            scene = await self.client.get_scene(self.scene_id)
+        except Exception:  # noqa: BLE001 - the error is already in the status line
+            return
+        if gen == self._gen:
+            self.events.put(("updated", SceneVersion(scene.id, scene.version or 0, [], scene.versions,
+                                                     {"render": scene.scene.get("render", {})}),
+                             self._pending is not None))
 
     async def _screenshot(self, size: Size, path: Path) -> None:
         assert self.client is not None
