@@ -15,7 +15,7 @@ from typing import Any
 from .errors import ParseError, RpcError
 
 __all__ = [
-    "JSONRPC", "RequestId", "Method", "METHODS", "NOTIFICATIONS", "loads", "dumps", "request_message",
+    "JSONRPC", "RequestId", "Method", "METHODS", "loads", "dumps", "request_message",
     "notification_message", "result_message", "error_message",
 ]
 
@@ -56,9 +56,6 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("frames.ack", "frames.json#/$defs/ack_params", "frames.json#/$defs/empty_result"),
     Method("frames.unsubscribe", "frames.json#/$defs/unsubscribe_params", "frames.json#/$defs/empty_result"),
 )}
-
-#: Server -> client notifications the client library handles by name.
-NOTIFICATIONS = ("frames.error", "server.shutdown")
 
 
 # -- parsing -------------------------------------------------------------------------------
