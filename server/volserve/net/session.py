@@ -32,7 +32,7 @@ from typing import Any, Awaitable, Callable, Protocol
 from jsonschema.exceptions import best_match
 
 from ..render.scene import Scene
-from ..render.worker import EngineFailure, EngineValueError, WorkerCrashed, WorkerUnavailable
+from ..render.worker import EngineFailure, EngineValueError, RequestTimeout, WorkerCrashed, WorkerUnavailable
 from . import schemas
 from .errors import InternalError, InvalidParams, LimitExceeded, RenderFailed, RpcError, UnknownId, from_wire
 from .framing import pack_binary, unpack_binary
@@ -151,6 +151,9 @@ def render_error(exc: BaseException, scene_id: str | None = None) -> RpcError:
     if isinstance(exc, EngineValueError):
         # Content the engine refused at render time; path points into the scene (as scene.get returns it).
         return RenderFailed(f"render refused the scene: {exc}", path=exc.path or None, reason=exc.kind, data=data)
+    if isinstance(exc, RequestTimeout):
+        return RenderFailed(f"the frame ran past the render worker's request timeout and the worker was restarted "
+                            f"({exc}); try a smaller image or a coarser step", reason="timeout", data=data)
     if isinstance(exc, WorkerCrashed):
         return RenderFailed(f"the render worker crashed on this frame twice and was restarted ({exc}); "
                             "the scene may trigger a driver bug — try a smaller image or simpler options",
