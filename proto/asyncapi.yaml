@@ -56,6 +56,10 @@ channels:
         $ref: '#/components/messages/tfPresetsRequest'
       tfPresetsResult:
         $ref: '#/components/messages/tfPresetsResult'
+      tfSampleRequest:
+        $ref: '#/components/messages/tfSampleRequest'
+      tfSampleResult:
+        $ref: '#/components/messages/tfSampleResult'
       sceneCreateRequest:
         $ref: '#/components/messages/sceneCreateRequest'
       sceneCreateResult:
@@ -92,6 +96,8 @@ channels:
         $ref: '#/components/messages/error'
       framesError:
         $ref: '#/components/messages/framesError'
+      serverShutdown:
+        $ref: '#/components/messages/serverShutdown'
       frame:
         $ref: '#/components/messages/frame'
       uploadChunk:
@@ -208,6 +214,20 @@ operations:
         $ref: '#/channels/ws'
       messages:
         - $ref: '#/channels/ws/messages/tfPresetsResult'
+        - $ref: '#/channels/ws/messages/error'
+  tfSample:
+    action: receive
+    title: tf.sample
+    summary: "A TF evaluated at n data values (colour, opacity per reference step): draw TF curves without client-side copies."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/tfSampleRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/tfSampleResult'
         - $ref: '#/channels/ws/messages/error'
   sceneCreate:
     action: receive
@@ -345,6 +365,14 @@ operations:
       $ref: '#/channels/ws'
     messages:
       - $ref: '#/channels/ws/messages/framesError'
+  serverShutdown:
+    action: send
+    title: server.shutdown
+    summary: Notification to every connection that the server is stopping (the socket closes right after).
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/serverShutdown'
 components:
   securitySchemes:
     bearer:
@@ -569,6 +597,33 @@ components:
               properties:
                 result:
                   $ref: './schemas/scene.json#/$defs/presets_result'
+    tfSampleRequest:
+      name: tf.sample
+      title: tf.sample request
+      summary: "A TF evaluated at n data values (colour, opacity per reference step): draw TF curves without client-side copies."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: tf.sample
+                params:
+                  $ref: './schemas/scene.json#/$defs/sample_params'
+    tfSampleResult:
+      name: tf.sample result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/scene.json#/$defs/sample_result'
     sceneCreateRequest:
       name: scene.create
       title: scene.create request
@@ -805,6 +860,19 @@ components:
                   const: frames.error
                 params:
                   $ref: './schemas/frames.json#/$defs/error_notification_params'
+    serverShutdown:
+      name: server.shutdown
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/notification'
+            - type: object
+              properties:
+                method:
+                  const: server.shutdown
+                params:
+                  $ref: './schemas/server.json#/$defs/shutdown_params'
     frame:
       name: frame
       contentType: application/octet-stream

@@ -11,6 +11,7 @@ import http.client
 import json
 import os
 import signal
+import threading
 import time
 
 import pytest
@@ -418,3 +419,42 @@ def test_engine_that_cannot_start_fails_fast_with_its_reason(tmp_path):
         asyncio.run(go())
     finally:
         srv.stop()
+
+
+def test_stopping_the_server_sends_server_shutdown_to_every_connection(tmp_path):
+    from websockets.asyncio.client import connect as ws_connect
+
+    srv = start_server(tmp_path)
+    received: list[list[dict]] = [[], []]
+    connected = threading.Event()
+    done = threading.Event()
+
+    async def listen(i: int, ws) -> None:
+        try:
+            async for message in ws:
+                if isinstance(message, str):
+                    received[i].append(json.loads(message))
+        except Exception:  # noqa: BLE001 - the server goes away: that is the point
+            pass
+
+    async def clients() -> None:
+        socks = [await ws_connect(srv.url) for _ in range(2)]
+        for ws in socks:
+            await ws.send('{"jsonrpc":"2.0","id":1,"method":"server.hello"}')
+        tasks = [asyncio.ensure_future(listen(i, ws)) for i, ws in enumerate(socks)]
+        await asyncio.sleep(0.2)
+        connected.set()
+        await asyncio.wait(tasks, timeout=15)
+        done.set()
+
+    runner = threading.Thread(target=lambda: asyncio.run(clients()), daemon=True)
+    runner.start()
+    try:
+        assert connected.wait(15)
+    finally:
+        srv.stop()
+    assert done.wait(20)
+    for msgs in received:
+        notes = [m for m in msgs if m.get("method") == "server.shutdown"]
+        assert len(notes) == 1 and notes[0]["params"]["reason"], msgs
+        assert "id" not in notes[0]

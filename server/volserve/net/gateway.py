@@ -23,6 +23,7 @@ import json
 import logging
 import mimetypes
 import signal
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -34,6 +35,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request as HttpRequest, Response
 
 from ..render.worker import DEFAULT_ENGINE, RenderWorker, WorkerError
+from .bus import SERVER_TOPIC
 from .limits import Limits
 from .scheduler import FrameScheduler
 from .session import Services, Session
@@ -56,6 +58,9 @@ CONTENT_TYPES = {
 }
 DEFAULT_WEB_ROOT = Path(__file__).resolve().parents[3] / "client" / "web"
 WS_PATH = "/ws"
+#: Seconds stop() gives server.shutdown to reach the clients before it closes their sockets:
+#: enough to drain a small message on any live link, short enough for a service manager.
+SHUTDOWN_NOTICE_S = 1.0
 
 
 @dataclass
@@ -76,6 +81,16 @@ class ServerConfig:
     check_results: bool = False      # validate results against the schemas (tests)
 
 
+def engine_kwargs(config: ServerConfig) -> dict:
+    """The render engine's keyword arguments: the product engine's cache budgets come from
+    ``limits.gpu_cache_bytes``/``host_cache_bytes`` (what server.hello reports); explicit
+    ``engine_kwargs`` win, and other engines (test fakes) get only those."""
+    if config.engine_factory != DEFAULT_ENGINE:
+        return dict(config.engine_kwargs)
+    return {"gpu_cache_bytes": config.limits.gpu_cache_bytes, "host_cache_bytes": config.limits.host_cache_bytes,
+            **config.engine_kwargs}
+
+
 class Gateway:
     """One server: the render worker, the scheduler, the websocket server and its sessions."""
 
@@ -83,7 +98,7 @@ class Gateway:
         self.config = config
         self.limits = config.limits
         self.web_root = Path(config.web_root or DEFAULT_WEB_ROOT).resolve()
-        self.worker = RenderWorker(config.engine_factory, config.engine_kwargs, env=config.worker_env)
+        self.worker = RenderWorker(config.engine_factory, engine_kwargs(config), env=config.worker_env)
         self.scheduler = FrameScheduler(self.worker.render)
         self.services = Services(limits=config.limits, data_dir=Path(config.data_dir).resolve(),
                                  state_dir=Path(config.state_dir).resolve(), backend=self.worker,
@@ -137,6 +152,7 @@ class Gateway:
 
     async def stop(self) -> None:
         if self._server is not None:
+            await self._announce_shutdown()
             self._server.close()
             await self._server.wait_closed()
             self._server = None
@@ -146,6 +162,14 @@ class Gateway:
         if self._worker_start is not None and not self._worker_start.done():
             self._worker_start.cancel()
         await self.worker.close()
+
+    async def _announce_shutdown(self) -> None:
+        """``server.shutdown`` to every connection, and a short wait for it to leave the mailboxes."""
+        self.services.bus.publish(SERVER_TOPIC, "server.shutdown", {"reason": "the server is stopping"})
+        deadline = time.monotonic() + SHUTDOWN_NOTICE_S
+        while time.monotonic() < deadline and any(len(s.subscriber) for s in self.sessions):
+            await asyncio.sleep(0.01)
+        await asyncio.sleep(0.05)  # the writers take it from the outboxes
 
     async def __aenter__(self) -> "Gateway":
         await self.start()

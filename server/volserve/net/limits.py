@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from ..render.resources import DEFAULT_GPU_BYTES, DEFAULT_HOST_BYTES
 from .errors import LimitExceeded
 
 MiB = 1 << 20
@@ -65,6 +66,15 @@ class Limits:
     # holds a queued still or a loading volume; 32 is far beyond what a viewer needs and
     # stops a script from queueing unbounded work on the shared worker.
     max_pending_requests: int = 32
+    # Lights per scene: Blinn-Phong sums over every light per shaded sample, so each costs
+    # a few percent of a shaded frame; 8 is what the fixed-function era and VTK offer and
+    # more than lighting design needs. More -> -32002 at /params/lights.
+    max_lights: int = 8
+    # Render worker's resource cache budgets (render/resources.py, LRU by bytes): GPU
+    # textures/programs/targets and host-side tables. Defaults and their reasons are the
+    # resource cache's; the gateway passes these to the engine (ServerConfig.engine_kwargs).
+    gpu_cache_bytes: int = DEFAULT_GPU_BYTES
+    host_cache_bytes: int = DEFAULT_HOST_BYTES
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -122,6 +122,7 @@ def default_table() -> MethodTable:
 #: Server -> client notifications and their params schemas.
 NOTIFICATIONS: dict[str, str] = {
     "frames.error": "frames.json#/$defs/error_notification_params",
+    "server.shutdown": "server.json#/$defs/shutdown_params",
 }
 
 ITEMSIZE = {"u1": 1, "u2": 2, "i2": 2, "f4": 4}

@@ -8,8 +8,8 @@ enqueues; the gateway pumps that queue into the websocket. The RPC handlers live
 Session directly, without a socket (:meth:`Session.request`).
 
 What it shares with other sessions lives in :class:`Services`: the limits, the data
-and state directories, the render backend, the frame scheduler, the notification bus
-and the :class:`VolumeCache` (a file opened by two people is read once).
+and state directories, the render backend, the frame scheduler, the notification
+:class:`~.bus.Bus` and the :class:`VolumeCache` (a file opened by two people is read once).
 
 Each scene is one :class:`volserve.render.scene.Scene` (the model the engine uses too);
 its versions move only inside the Scene. Every render request carries the full scene and
@@ -34,6 +34,7 @@ from jsonschema.exceptions import best_match
 from ..render.scene import Scene
 from ..render.worker import EngineFailure, EngineValueError, RequestTimeout, WorkerCrashed, WorkerUnavailable
 from . import schemas
+from .bus import Bus
 from .errors import InternalError, InvalidParams, LimitExceeded, RenderFailed, RpcError, UnknownId, from_wire
 from .framing import pack_binary, unpack_binary
 from .limits import Limits
@@ -80,27 +81,16 @@ class HeldScene:
     last_camera_change: float = -math.inf
 
     def versions_json(self) -> dict:
-        """The scene's versions as the wire and the engine carry them."""
-        versions_json = getattr(self.scene, "versions_json", None)
-        return versions_json() if versions_json is not None else dict(self.scene.versions)
+        """``{camera, tf, lights, render, light: {id: version}}`` as the wire and the engine carry them."""
+        return self.scene.versions_json()
 
     @property
     def version(self) -> int:
-        """The scene's version: the newest of its parts' (and lights') versions, from one counter."""
-        return max(_ints(self.versions_json()))
+        """The scene's version: the newest of its parts' and lights' versions (one counter)."""
+        return self.scene.version
 
     def to_json(self) -> dict[str, Any]:
         return {"volume": self.volume_id, **self.scene.to_json()}
-
-
-def _ints(versions: dict) -> list[int]:
-    out: list[int] = []
-    for v in versions.values():
-        if isinstance(v, dict):
-            out.extend(_ints(v))
-        else:
-            out.append(int(v))
-    return out or [0]
 
 
 # -- services --------------------------------------------------------------------------
@@ -121,6 +111,8 @@ class Services:
     interactive_interval: float = 0.25
     #: validate every result against its schema (tests: a handler drifting from the contract fails)
     check_results: bool = False
+    #: server-wide notifications (topics that outlive a connection)
+    bus: Bus = field(default_factory=Bus)
     dispatcher: Dispatcher | None = None
     _background: set[asyncio.Task] = field(default_factory=set)
 
@@ -176,9 +168,13 @@ class Session:
     Args:
         services: shared server state.
         emit: enqueue one outgoing websocket message (str: text, bytes: binary). Must not block.
+        wait_writable: returns once the connection's outbox has room (the gateway's
+            ``Outbox.wait_writable``); bus notifications wait for it, so a slow reader's
+            notifications collapse to the latest per topic in its mailbox, not in its outbox.
     """
 
-    def __init__(self, services: Services, emit: Callable[[str | bytes], None], peer: str = "") -> None:
+    def __init__(self, services: Services, emit: Callable[[str | bytes], None], peer: str = "",
+                 wait_writable: Callable[[], Awaitable[None]] | None = None) -> None:
         self.services = services
         self.limits = services.limits
         self.emit = emit
@@ -193,6 +189,10 @@ class Session:
         self._tasks: set[asyncio.Task] = set()
         self.render_seq = itertools.count(1)
         self.closed = False
+        self.subscriber = services.bus.subscriber()
+        self._wait_writable = wait_writable
+        self._notifier = asyncio.get_running_loop().create_task(self._deliver_notifications(),
+                                                                name=f"notifications-{self.id}")
 
     @property
     def dispatcher(self) -> Dispatcher:
@@ -271,6 +271,15 @@ class Session:
         if not self.closed:
             self._send_json(notification_message(method, params))
 
+    async def _deliver_notifications(self) -> None:
+        """Move bus notifications into the outbox while it has room (latest per topic wins meanwhile)."""
+        while await self.subscriber.wait():
+            if self._wait_writable is not None:
+                await self._wait_writable()
+            note = self.subscriber.take()   # taken only now: anything newer that came meanwhile wins
+            if note is not None:
+                self.notify(note.method, note.params)
+
     def send_frame(self, header: dict, payload: bytes) -> None:
         if not self.closed:
             self.emit(pack_binary(header, payload))
@@ -280,6 +289,8 @@ class Session:
         if self.closed:
             return
         self.closed = True
+        self.subscriber.close()
+        self._notifier.cancel()
         for task in list(self._tasks):
             task.cancel()
         self.stills.cancel_all()

@@ -191,3 +191,52 @@ def basis_from_json(value: Any) -> Basis:
 def opacity(basis: Basis, x: ArrayLike) -> np.ndarray:
     """Opacity per reference step at normalised values ``x``: the basis value clamped to [0, 1]."""
     return np.clip(basis(x), 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One basis parameter as an editor offers it: default and slider range on the normalised domain.
+
+    The range is what an editor shows, not what the model accepts (the model only refuses
+    what makes no sense, e.g. sigma <= 0); nested parameters are dotted (``g1.mu``).
+    """
+
+    name: str
+    default: float
+    min: float
+    max: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "default": self.default, "min": self.min, "max": self.max}
+
+
+def _gaussian_params(prefix: str = "", mu: float = 0.5, sigma: float = 0.1) -> tuple[ParamSpec, ...]:
+    return (ParamSpec(prefix + "mu", mu, 0.0, 1.0), ParamSpec(prefix + "sigma", sigma, 0.001, 1.0),
+            ParamSpec(prefix + "a", 1.0, 0.0, 1.0), ParamSpec(prefix + "b", 0.0, -1.0, 1.0))
+
+
+def _ramp_params(prefix: str = "", a: float = 0.2, b: float = 1.0) -> tuple[ParamSpec, ...]:
+    # m defaults to 1/(b - a): the ramp rises by exactly 1 between a and b.
+    return (ParamSpec(prefix + "a", a, 0.0, 1.0), ParamSpec(prefix + "b", b, 0.0, 1.0),
+            ParamSpec(prefix + "c", 0.0, -1.0, 1.0), ParamSpec(prefix + "m", round(1.0 / (b - a), 6), 0.0, 100.0))
+
+
+#: kind -> its parameters (server.hello ``capabilities.basis``); the defaults form a valid basis.
+BASIS_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
+    "gaussian": _gaussian_params(),
+    "ramp": _ramp_params(),
+    "double_gaussian": _gaussian_params("g1.", mu=0.3, sigma=0.05) + _gaussian_params("g2.", mu=0.7, sigma=0.05),
+    "ramp_gaussian": _ramp_params("ramp.", a=0.5, b=1.0) + _gaussian_params("gaussian.", mu=0.3, sigma=0.05),
+}
+
+
+def default_basis_json(kind: str) -> dict[str, Any]:
+    """The basis JSON of ``kind`` with every parameter at its :data:`BASIS_PARAMS` default."""
+    out: dict[str, Any] = {"kind": kind}
+    for p in BASIS_PARAMS[kind]:
+        *groups, leaf = p.name.split(".")
+        node = out
+        for g in groups:
+            node = node.setdefault(g, {})
+        node[leaf] = p.default
+    return out

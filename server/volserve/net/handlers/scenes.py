@@ -17,22 +17,27 @@ from typing import Any, Iterator
 import numpy as np
 
 from ...render.camera import framing_camera
-from ...render.scene import PARTS, Scene, SceneError
-from ..errors import InvalidParams
+from ...render.scene import PARTS, Scene, SceneError, TooManyLights
+from ..errors import InvalidParams, LimitExceeded
 from ..protocol import current_request
 from ..session import HeldScene, Session, new_id, render_error
 from . import method
 
 #: Top-level fields of scene.create/scene.update that the scene model reads (``preset`` expands
-#: into ``tf`` and ``render``; the model decides what it accepts).
+#: into ``tf`` and ``render``; explicit ``tf``/``render`` win).
 SCENE_FIELDS = (*PARTS, "preset")
 
 
 @contextmanager
 def scene_errors(prefix: str = "/params") -> Iterator[None]:
-    """Map :class:`SceneError` (paths relative to the scene) to −32602 with the full path."""
+    """Map :class:`SceneError` (paths relative to the scene) to −32602 with the full path.
+
+    Too many lights is a limit (``limits.max_lights``, which the session hands the scene): −32002.
+    """
     try:
         yield
+    except TooManyLights as e:
+        raise LimitExceeded("max_lights", e.count, e.limit, path=f"{prefix}/lights") from None
     except SceneError as e:
         # The scene model's messages may start with their own relative pointer; we give the full one.
         text = re.sub(r"^/[^\s:]*: ", "", str(e))
@@ -55,7 +60,8 @@ async def scene_create(session: Session, params: dict) -> dict:
     if "tf" not in parts and "preset" not in parts and vol.loaded.default_tf is not None:
         parts["tf"] = copy.deepcopy(vol.loaded.default_tf)  # the volume's first TF (histogram heuristic)
     with scene_errors():
-        scene = Scene.from_json(parts, default_camera=framing_camera(np.asarray(vol.loaded.extent)))
+        scene = Scene.from_json(parts, default_camera=framing_camera(np.asarray(vol.loaded.extent)),
+                                max_lights=session.limits.max_lights)
     held = HeldScene(new_id("s"), vol.id, scene)
     session.scenes[held.id] = held
     return _result(held)

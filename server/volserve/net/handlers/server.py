@@ -5,6 +5,12 @@ from __future__ import annotations
 import logging
 
 from ... import PROTOCOL_VERSION, __version__
+from ...render.options import COMPOSITING, RenderOptions
+from ...render.renderers import RENDERERS
+from ...render.scene import LIGHT_SPACES, LIGHT_TYPES, default_lights, default_tf_json
+from ...tf import BASIS_KINDS, COLORMAPS, PRESETS, TransferFunction
+from ...tf.basis import BASIS_PARAMS
+from ...volume.synthetic import SYNTHETIC
 from ..protocol import NOTIFICATIONS
 from ..session import Services, Session
 from . import method
@@ -15,21 +21,40 @@ FORMATS = ("jpeg", "png", "exr", "raw")
 
 
 def capabilities(services: Services) -> dict:
-    """``server.hello``'s capabilities: the clients' only source of enumerations, limits and defaults."""
-    from ...render.options import COMPOSITING, RENDERERS
-    from ...tf import PRESETS
-    from ...volume.synthetic import SYNTHETIC
+    """``server.hello``'s capabilities: the clients' only source of enumerations, limits and defaults.
+
+    Every list comes from the table that the server itself checks against (renderer table,
+    scene model, TF model, synthetic generators), so what is offered is what is accepted.
+    """
     return {
-        "renderers": list(RENDERERS),
+        "renderers": [entry.to_json() for entry in RENDERERS.values()],
         "compositing": list(COMPOSITING),
-        "formats": list(FORMATS),
+        "colormaps": list(COLORMAPS),
+        "basis": {kind: {"description": _first_line(cls.__doc__), "params": [p.to_json() for p in BASIS_PARAMS[kind]]}
+                  for kind, cls in BASIS_KINDS.items()},
         "presets": list(PRESETS),
         "synthetic": list(SYNTHETIC),
+        "light_types": list(LIGHT_TYPES),
+        "light_spaces": list(LIGHT_SPACES),
+        "formats": list(FORMATS),
         "limits": services.limits.to_json(),
         "gl": dict(getattr(services.backend, "info", {}) or {}),
         "notifications": list(NOTIFICATIONS),
         "batches": False,
+        "defaults": defaults(),
     }
+
+
+def defaults() -> dict:
+    """What the server fills in when a client leaves a field out (``capabilities.defaults``)."""
+    lights = [light.to_json() for light in default_lights()]
+    new_light = {k: v for k, v in lights[0].items() if k != "id"} if lights else {}
+    return {"render": RenderOptions().to_json(), "light": new_light, "lights": lights,
+            "tf": TransferFunction.from_json(default_tf_json()).to_json()}
+
+
+def _first_line(doc: str | None) -> str:
+    return (doc or "").strip().splitlines()[0] if doc else ""
 
 
 @method("server.hello", params="server.json#/$defs/hello_params", result="server.json#/$defs/hello_result")

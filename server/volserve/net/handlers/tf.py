@@ -1,12 +1,52 @@
-"""``tf.*``: transfer-function presets and samples, computed by the server's TF model (no voxels)."""
+"""``tf.*``: transfer-function presets and samples, computed by the server's TF model (no voxels).
+
+``tf.sample`` lets a client draw a TF curve (over the histogram) without its own copies of
+the thesis's basis functions and the colormaps: it is the same evaluation the LUT uses.
+"""
 
 from __future__ import annotations
 
-from ...tf import PRESETS
+import numpy as np
+
+from ...tf import PRESETS, TFError, TransferFunction
+from ..errors import InvalidParams
 from ..session import Session
 from . import method
+
+#: Decimals kept in tf.sample results: 1e-6 is far below an 8-bit display step and keeps
+#: a 4096-sample answer around 150 KB.
+SAMPLE_DECIMALS = 6
 
 
 @method("tf.presets", params="scene.json#/$defs/presets_params", result="scene.json#/$defs/presets_result")
 async def tf_presets(session: Session, params: dict) -> dict:
     return {"presets": [p.to_json() for p in PRESETS.values()]}
+
+
+@method("tf.sample", params="scene.json#/$defs/sample_params", result="scene.json#/$defs/sample_result")
+async def tf_sample(session: Session, params: dict) -> dict:
+    """The TF at ``n`` evenly spaced data values, ends included.
+
+    The TF's own domain is resolved as a scene on ``volume`` would resolve it (``tf.domain``,
+    else the volume's value range from ``volume.info``, else [0, 1]); ``domain`` only picks
+    the sampled interval.
+    """
+    value_range = (0.0, 1.0)
+    if "volume" in params:
+        lo, hi = session.volume(params["volume"], "/params/volume").loaded.info["value_range"]
+        value_range = (float(lo), float(hi))
+    try:
+        tf = TransferFunction.from_json(params["tf"]).resolved(value_range)
+    except TFError as e:
+        raise InvalidParams(f"/params/tf{e.path}: {e.message}", path=f"/params/tf{e.path}", reason="tf") from None
+    lo, hi = tf.domain  # type: ignore[misc]
+    if "domain" in params:
+        lo, hi = (float(v) for v in params["domain"])
+        if not lo < hi:
+            raise InvalidParams(f"/params/domain: needs lo < hi, got [{lo}, {hi}]", path="/params/domain",
+                                reason="domain")
+    n = int(params.get("n", 256))
+    values = np.linspace(lo, hi, n)
+    rgba = np.round(tf.evaluate(values), SAMPLE_DECIMALS)
+    return {"domain": [lo, hi], "n": n, "values": np.round(values, SAMPLE_DECIMALS).tolist(),
+            "color": rgba[:, :3].tolist(), "opacity": rgba[:, 3].tolist()}
