@@ -2,7 +2,9 @@
 
 Text in, dicts out; no sockets and no event loop here (handlers are coroutines, but the
 dispatcher only awaits them). The gateway pumps websocket messages through
-:class:`Dispatcher`; the Python client reuses the table, the encoders and the errors.
+:class:`Dispatcher`. The handlers register themselves in a :class:`MethodTable`
+(``volserve.net.handlers.METHODS``); this module never imports them. The encoders and
+errors come from ``volserve_proto``, which the Python client shares.
 
 Order of checks for one message (each failure answers with its code; the connection
 stays usable):
@@ -108,17 +110,6 @@ class MethodTable(Mapping[str, MethodSpec]):
         return len(self._specs)
 
 
-def default_table() -> MethodTable:
-    """The server's table (``volserve.net.handlers``), imported on first use.
-
-    Only for callers that name no table (the Python client's optional validation until it
-    moves to volserve_proto); importing it here at module level would pull the handlers'
-    asyncio layer into this sans-I/O core.
-    """
-    from .handlers import METHODS  # noqa: PLC0415 - deliberately lazy, see above
-    return METHODS
-
-
 #: Server -> client notifications and their params schemas.
 NOTIFICATIONS: dict[str, str] = {
     "frames.error": "frames.json#/$defs/error_notification_params",
@@ -146,8 +137,8 @@ current_request: ContextVar[Request] = ContextVar("current_request")
 
 # -- parsing ---------------------------------------------------------------------------
 
-def parse_message(text: str | bytes, table: Mapping[str, MethodSpec] | None = None) -> Request:
-    """Parse one text message into a :class:`Request` for a method of ``table`` (default: the server's).
+def parse_message(text: str | bytes, table: Mapping[str, MethodSpec]) -> Request:
+    """Parse one text message into a :class:`Request` for a method of ``table``.
 
     Raises:
         ParseError, InvalidRequest, MethodNotFound: with ``request_id`` set when the id
@@ -166,16 +157,15 @@ def parse_message(text: str | bytes, table: Mapping[str, MethodSpec] | None = No
         exc.request_id = readable_id
         raise exc
     method = obj["method"]
-    if method not in (default_table() if table is None else table):
+    if method not in table:
         exc2 = MethodNotFound(method)
         exc2.request_id = readable_id
         raise exc2
     return Request(id=rid, method=method, params=obj.get("params", {}), notification="id" not in obj)
 
 
-def validate_params(method: str, params: Any, limits: Limits | None = None,
-                    table: Mapping[str, MethodSpec] | None = None) -> Any:
-    """Check ``params`` against the method's schema (``table``: default the server's), then its stateless limits.
+def validate_params(table: Mapping[str, MethodSpec], method: str, params: Any, limits: Limits | None = None) -> Any:
+    """Check ``params`` against the schema of ``method`` in ``table``, then its stateless limits.
 
     Returns the params unchanged. Note that JSON Schema counts ``512.0`` as an integer:
     handlers convert with ``int()`` where they need one.
@@ -183,7 +173,7 @@ def validate_params(method: str, params: Any, limits: Limits | None = None,
     Raises:
         MethodNotFound, InvalidParams (data.path = first error by best_match), LimitExceeded.
     """
-    spec = (default_table() if table is None else table).get(method)
+    spec = table.get(method)
     if spec is None:
         raise MethodNotFound(method)
     err = best_match(schemas.validator(spec.params).iter_errors(params))
@@ -195,9 +185,9 @@ def validate_params(method: str, params: Any, limits: Limits | None = None,
     return params
 
 
-def validate_result(method: str, result: Any, table: Mapping[str, MethodSpec] | None = None) -> None:
+def validate_result(table: Mapping[str, MethodSpec], method: str, result: Any) -> None:
     """Check a handler's result against the method's result schema (tests, strict servers)."""
-    spec = (default_table() if table is None else table)[method]
+    spec = table[method]
     err = best_match(schemas.validator(spec.result).iter_errors(result))
     if err is not None:
         raise AssertionError(f"{method} result violates its schema: {_describe(err, '/result')}")
@@ -238,7 +228,7 @@ class Dispatcher:
         except RpcError as e:
             return error_message(e.request_id, e)
         try:
-            params = validate_params(req.method, req.params, self.limits, self.table)
+            params = validate_params(self.table, req.method, req.params, self.limits)
         except RpcError as e:
             if req.notification:
                 log.info("dropped invalid notification %s: %s", req.method, e.message)
@@ -255,7 +245,7 @@ class Dispatcher:
                 raise MethodNotFound(req.method, message=f"method {req.method!r} is not available on this server")
             result = await spec.handler(context, req.params)
             if self.check_results:
-                validate_result(req.method, result, self.table)
+                validate_result(self.table, req.method, result)
         except RpcError as e:
             if req.notification:
                 log.info("notification %s failed: %s", req.method, e.message)

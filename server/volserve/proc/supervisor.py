@@ -160,6 +160,8 @@ class _Child:
         self.loop = loop
         self.ready: asyncio.Future = loop.create_future()
         self.ready_at: float | None = None
+        #: set by the reader thread once the process is reaped (the only thread that reaps it)
+        self.exited = threading.Event()
         self._sup = sup
         self._out: queue.SimpleQueue = queue.SimpleQueue()
         threading.Thread(target=self._read, name=f"{sup.spec.name}-{self.pid}-reader", daemon=True).start()
@@ -183,18 +185,19 @@ class _Child:
         self._out.put(data)
 
     def kill(self) -> None:
+        if self.exited.is_set():
+            return  # reaped: its pid may belong to someone else by now
         try:
             self.proc.kill()
         except (OSError, ValueError, AttributeError):
             pass
 
     def stop(self, grace_s: float) -> None:
-        """Blocking: ask the child to stop, wait ``grace_s``, then kill it."""
+        """Blocking: ask the child to stop, wait ``grace_s``, then kill it; returns once it is reaped."""
         self.send(ForkingPickler.dumps((wire.STOP,)))
-        self.proc.join(grace_s)
-        if self.proc.exitcode is None:
+        if not self.exited.wait(grace_s):
             self.kill()
-            self.proc.join(5)
+            self.exited.wait(10)
 
     def _post(self, fn: Callable, *args: Any) -> None:
         try:
@@ -214,16 +217,25 @@ class _Child:
             log.exception("%s worker pid %s sent an unreadable message; killing it", self._sup.spec.name, self.pid)
             self.kill()
         # EOF: the child closed its end, i.e. it is exiting. join() reaps it for certain.
-        self.proc.join(5)
-        if self.proc.exitcode is None:
-            self.kill()
-            self.proc.join(5)
+        self._reap()
+        self.exited.set()
         self._out.put(None)  # the writer stops; only this thread closes the pipe (no close under a blocked read)
         try:
             self.conn.close()
         except OSError:
             pass
         self._post(self._sup._on_exit, self, self.proc.exitcode)
+
+    def _reap(self) -> None:
+        self.proc.join(5)
+        # multiprocessing's own housekeeping (Process.start polls every child) may have taken
+        # the exit status a moment before it records it: give it that moment before killing.
+        for _ in range(100):
+            if self.proc.exitcode is not None:
+                return
+            time.sleep(0.01)
+        self.kill()
+        self.proc.join(5)
 
     def _write(self) -> None:
         while True:
