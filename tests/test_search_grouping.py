@@ -47,3 +47,29 @@ def test_similarity_index_and_groups():
     assert groups([a, b, c, d], threshold=0.3) == [0, 0, 0, 1]   # a–b and a–c close: one chain
     assert groups([a, b, c, d], threshold=0.2) == [0, 1, 2, 3]
     assert similarity_indices([a]).tolist() == [0.0] and groups([]) == []
+
+
+def test_result_rows_carry_an_applicable_tf_and_its_opacity():
+    from volserve.search.results import result_rows
+    from volserve.search.run import SearchConfig, SearchRun
+    from volserve.search.space import space
+    from volserve.tf import TransferFunction
+
+    sp = space("gaussian")
+    run = SearchRun(sp, lambda x: 6 * np.exp(-((x - 0.4) ** 2).sum(axis=1) / 0.1),
+                    SearchConfig(algorithm="gradient", seed=2, max_evaluations=400))
+    run.run()
+    partial = result_rows(run, (0.0, 255.0), colormap="ct")
+    assert partial and all(r["group"] is None for r in partial)
+    thumbs = [np.full((8, 8), 10 * k, np.uint8) for k in range(len(partial))]
+    rows = result_rows(run, (0.0, 255.0), colormap="ct", thumbnails=thumbs)
+    assert [r["rank"] for r in rows] == list(range(1, len(rows) + 1))
+    top = rows[0]
+    tf = TransferFunction.from_json(top["tf"])
+    assert tf.colormap == "ct" and tf.domain == (0.0, 255.0)
+    assert len(top["opacity"]["values"]) == 256 and top["opacity"]["domain"] == [0.0, 255.0]
+    x = np.linspace(0, 1, 256)
+    assert top["opacity"]["values"] == pytest.approx(sp.opacity(np.array(run.results()[0]["unit"]), x).tolist())
+    assert rows[0]["group"] == 0 and len({r["group"] for r in rows}) == len(rows)   # all thumbnails distinct
+    with pytest.raises(ValueError):
+        result_rows(run, (0.0, 1.0), thumbnails=thumbs[:1])

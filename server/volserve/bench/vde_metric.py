@@ -80,7 +80,7 @@ class ClVdeStats:
         self.patch_stats = cl.Kernel(prog, "patch_stats")
         self.params = params
 
-    def scores(self, gray: np.ndarray, nonempty: np.ndarray) -> np.ndarray:
+    def scores(self, gray: np.ndarray, nonempty: np.ndarray) -> dict[str, np.ndarray]:
         p = self.params
         b, v, h, w = gray.shape
         pairs = np.array(list(combinations(range(v), 2)), dtype=np.int32).reshape(-1, 2)
@@ -113,7 +113,7 @@ class ClVdeStats:
         o = np.where(dmask.any(1), (dev[..., 0].reshape(b, -1) * dmask).sum(1) / np.maximum(dmask.sum(1), 1), 0)
         theta = nonempty.reshape(b, v, -1).mean(axis=2).mean(axis=1)
         m_n = drop_off(sigma, p.a_sigma, p.b_sigma) * drop_off(o, p.a_o, p.b_o)
-        return m_h * m_n * coverage_term(theta, p.b_theta)
+        return {"m": m_h * m_n * coverage_term(theta, p.b_theta), "m_h": m_h, "sigma": sigma, "o": o}
 
 
 def _time(fn, repeat: int) -> float:
@@ -136,12 +136,14 @@ def run(batch: int = 1, views: int = 6, sizes: tuple[int, ...] = (64, 128, 256),
         yy, xx = np.mgrid[:s, :s] / s
         centres = rng.uniform(0.4, 0.6, (batch, views, 2, 1, 1))
         ne = (yy - centres[:, :, 0]) ** 2 + (xx - centres[:, :, 1]) ** 2 < 0.35 ** 2   # a disc per view
-        ref = vde_scores(gray, ne).m
+        ref = vde_scores(gray, ne)
         got = cl_stats.scores(gray, ne)
+        # The literal noise term is 0 on these discs (their silhouettes), so compare the parts, not just M.
+        diff = {k: float(np.abs(getattr(ref, k) - got[k]).max()) for k in ("m", "m_h", "sigma", "o")}
         rows.append({"size": s, "views": views, "batch": batch,
                      "numpy_ms": 1e3 * _time(lambda: vde_scores(gray, ne), repeat),
                      "opencl_ms": 1e3 * _time(lambda: cl_stats.scores(gray, ne), repeat),
-                     "m": float(ref[0]), "max_abs_diff": float(np.abs(ref - got).max()),
+                     "m_h": float(ref.m_h[0]), "max_abs_diff": diff,
                      "device": cl_stats.ctx.device.name.strip()})
     return rows
 

@@ -56,10 +56,13 @@ constant (same gray) image   0            1      1      0
 one non-empty pixel          ≥ 0 (tiny)   ≤ 1    ≈ 0    ≈ 0 (finite)
 ==========================  ===========  =====  =====  =========================
 
-``vde_scores`` is the vectorised numpy fast path used by the search (it beats
-a PoCL kernel on the 2-core test machine; see the search bench notes in
-``docs/BENCHMARKS.md``); :mod:`.metric_oracle` is the plain-loop reference the
-tests compare it with.
+``vde_scores`` is the vectorised numpy fast path used by the search;
+:mod:`.metric_oracle` is the plain-loop reference the tests compare it with.
+An OpenCL (PoCL) version of the same statistics, ``python -m
+volserve.bench.vde_metric``, is slower than this one for one candidate of 6
+views at 64²–256² on the 2-core test machine (launch and transfer overheads,
+and the renderer needs the same cores) and only wins on batches of 8
+candidates at 256²; the search rates one candidate per render, so numpy it is.
 """
 
 from __future__ import annotations
