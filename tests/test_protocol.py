@@ -278,10 +278,10 @@ def test_notifications_are_never_answered():
 
 def test_parse_errors_echo_the_id_when_readable():
     with pytest.raises(RpcError) as e:
-        parse_message('{"jsonrpc":"1.0","id":"x9","method":"server.hello"}')
+        parse_message('{"jsonrpc":"1.0","id":"x9","method":"server.hello"}', METHODS)
     assert e.value.request_id == "x9"
     with pytest.raises(RpcError) as e:
-        parse_message('{"jsonrpc":"2.0","id":true,"method":"server.hello"}')
+        parse_message('{"jsonrpc":"2.0","id":true,"method":"server.hello"}', METHODS)
     assert e.value.request_id is None
 
 
@@ -295,12 +295,12 @@ def test_strict_json():
 
 def test_limits_checked_after_schema_and_configurable():
     small = Limits(max_image_side=256, max_image_pixels=256 * 128)
-    validate_params("scene.render", {"scene": "s", "width": 256, "height": 128}, small)
+    validate_params(METHODS, "scene.render", {"scene": "s", "width": 256, "height": 128}, small)
     with pytest.raises(LimitExceeded) as e:
-        validate_params("scene.render", {"scene": "s", "width": 256, "height": 129}, small)
+        validate_params(METHODS, "scene.render", {"scene": "s", "width": 256, "height": 129}, small)
     assert e.value.data == {"limit": "max_image_pixels", "value": 256 * 129, "max": 256 * 128, "path": "/params/width"}
     with pytest.raises(InvalidParams):  # the schema comes first: a string is not "too big"
-        validate_params("scene.render", {"scene": "s", "width": "9999", "height": 1}, small)
+        validate_params(METHODS, "scene.render", {"scene": "s", "width": "9999", "height": 1}, small)
 
 
 def test_errors_round_trip_through_the_wire_form():
@@ -388,3 +388,15 @@ def test_readme_asyncapi_and_registry_agree():
     assert asyncapi_methods() == registry
     runs = {name: "concurrent" if spec.concurrent else "in order" for name, spec in METHODS.items()}
     assert readme_methods() == runs
+
+
+def test_the_protocol_core_imports_no_io():
+    """Sans-I/O: the core parses, validates and dispatches without asyncio, sockets or GL."""
+    import subprocess
+    code = ("import sys; import volserve.net.protocol; "
+            "print(sorted(m for m in ('asyncio', 'socket', 'websockets', 'moderngl', 'pyopencl', "
+            "'volserve.net.handlers', 'volserve.net.session', 'volserve.net.gateway') if m in sys.modules))")
+    env_path = f"{ROOT / 'server'}:{ROOT / 'client'}"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": env_path, "PATH": "/usr/bin:/bin"}).stdout.strip()
+    assert out == "[]"
