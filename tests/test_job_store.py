@@ -197,6 +197,11 @@ def test_checkpoints_round_trip_json(store):
     with pytest.raises(ValueError):
         store.save_checkpoint(job.id, lease, {"score": float("nan")})           # not JSON: refused
     assert store.checkpoint(job.id)["round"] == 2
+    store.put_results(job.id, lease, _rows(2), checkpoint={"round": 3})      # results and checkpoint together
+    assert store.checkpoint(job.id) == {"round": 3} and len(store.results(job.id)) == 2
+    with pytest.raises(ValueError):
+        store.put_results(job.id, lease, _rows(5), checkpoint={"bad": float("inf")})
+    assert store.checkpoint(job.id) == {"round": 3} and len(store.results(job.id)) == 2   # neither changed
 
 
 def test_delete(store):

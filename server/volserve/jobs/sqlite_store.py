@@ -221,14 +221,16 @@ class SqliteJobStore(JobStore):
                 self._row(db, job_id)            # JobNotFound for an unknown id; False for a lost lease
             return cur.rowcount == 1
 
+    def _save_checkpoint(self, db: sqlite3.Connection, job_id: str, text: str, now: float) -> None:
+        db.execute("INSERT INTO job_checkpoints (job_id, at, data) VALUES (?, ?, ?) "
+                   "ON CONFLICT (job_id) DO UPDATE SET at = excluded.at, data = excluded.data", (job_id, now, text))
+
     def save_checkpoint(self, job_id: str, lease: str, data: dict[str, Any]) -> None:
         now = self.clock()
         text = _dumps(data)
         with self._tx() as db:
             self._leased(db, job_id, lease)
-            db.execute("INSERT INTO job_checkpoints (job_id, at, data) VALUES (?, ?, ?) "
-                       "ON CONFLICT (job_id) DO UPDATE SET at = excluded.at, data = excluded.data",
-                       (job_id, now, text))
+            self._save_checkpoint(db, job_id, text, now)
 
     def checkpoint(self, job_id: str) -> dict[str, Any] | None:
         with self._lock:
@@ -237,11 +239,14 @@ class SqliteJobStore(JobStore):
         return None if row is None else json.loads(row[0])
 
     def put_results(self, job_id: str, lease: str, rows: Iterable[ResultRow],
-                    progress: dict[str, Any] | None = None) -> None:
+                    progress: dict[str, Any] | None = None, checkpoint: dict[str, Any] | None = None) -> None:
         now = self.clock()
+        text = None if checkpoint is None else _dumps(checkpoint)
         with self._tx() as db:
             self._leased(db, job_id, lease)
             self._replace_results(db, job_id, rows)
+            if text is not None:
+                self._save_checkpoint(db, job_id, text, now)
             if progress is not None:
                 db.execute("UPDATE jobs SET progress = ?, updated = ? WHERE id = ?", (_dumps(progress), now, job_id))
 

@@ -137,8 +137,12 @@ class JobStore(ABC):
 
     @abstractmethod
     def put_results(self, job_id: str, lease: str, rows: Iterable[ResultRow],
-                    progress: dict[str, Any] | None = None) -> None:
-        """Replace the job's (partial) results in one transaction while it runs. Raises LeaseLost."""
+                    progress: dict[str, Any] | None = None, checkpoint: dict[str, Any] | None = None) -> None:
+        """Replace the job's (partial) results while it runs. Raises LeaseLost.
+
+        A ``checkpoint`` given here commits in the same transaction, so a job resumed after a crash
+        never restarts from a state older than the results it had reported.
+        """
 
     @abstractmethod
     def finish(self, job_id: str, lease: str, rows: Iterable[ResultRow] | None = None,
