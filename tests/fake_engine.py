@@ -247,3 +247,11 @@ class FlakyStartEngine(JobEngine):
             fh.write(repr(time.time()))
         if n < fail_times:
             raise RuntimeError(f"flaky start {n + 1} of {fail_times}")
+
+
+class SlowStartEngine(JobEngine):
+    """Takes ``seconds`` to build (EGL on a cold machine, or stuck for good)."""
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__()
+        time.sleep(seconds)

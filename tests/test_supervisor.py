@@ -254,3 +254,18 @@ def test_close_fails_pending_requests_and_stops_the_child():
         with pytest.raises(WorkerUnavailable):
             await sup.call("echo", 2)
     run(go())
+
+
+def test_a_child_that_never_gets_ready_is_killed_after_start_timeout():
+    async def go():
+        sup = supervisor(factory="fake_engine:SlowStartEngine", engine_kwargs={"seconds": 60}, start_timeout=1.0,
+                         backoff=Backoff(first_s=30))
+        try:
+            t0 = time.monotonic()
+            with pytest.raises(WorkerUnavailable, match="did not start within 1 s"):
+                await sup.start()
+            assert time.monotonic() - t0 < 3
+            assert sup.pid is None and sup.state == "backoff"
+        finally:
+            await sup.close()
+    run(go())

@@ -159,6 +159,7 @@ class _Child:
         self.pid: int = proc.pid
         self.loop = loop
         self.ready: asyncio.Future = loop.create_future()
+        self.ready.add_done_callback(lambda f: f.cancelled() or f.exception())  # a start given up on: no warning
         self.ready_at: float | None = None
         #: set by the reader thread once the process is reaped (the only thread that reaps it)
         self.exited = threading.Event()
