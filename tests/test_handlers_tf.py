@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import json
 
 import numpy as np
 import pytest
@@ -74,7 +75,8 @@ def test_sample_errors_point_at_the_field(tmp_path):
     async def go(s):
         out = {}
         for params in ({"tf": {"preset": "nope"}}, {"tf": {"basis": {"kind": "ramp", "a": 0.5, "b": 0.2}}},
-                       {"tf": {"preset": "ramp-grayscale"}, "domain": [1, 1]}):
+                       {"tf": {"preset": "ramp-grayscale"}, "domain": [1, 1]},
+                       {"tf": {"preset": "ramp-grayscale", "domain": [-1e308, 1e308]}}):
             with pytest.raises(InvalidParams) as e:
                 await s.call("tf.sample", params)
             out[e.value.data["path"]] = e.value.code
@@ -83,4 +85,25 @@ def test_sample_errors_point_at_the_field(tmp_path):
         out[e.value.data["path"]] = e.value.code
         return out
     assert run(tmp_path, go) == {"/params/tf/preset": -32602, "/params/tf/basis/b": -32602,
-                                 "/params/domain": -32602, "/params/volume": -32001}
+                                 "/params/domain": -32602, "/params/tf/domain": -32602, "/params/volume": -32001}
+
+
+def test_a_result_the_wire_cannot_carry_is_answered_as_an_internal_error(tmp_path):
+    """Safety net: a handler bug producing NaN gets -32603 with an error id, not a dead request."""
+    from volserve.net.handlers import METHODS
+
+    async def go(s):
+        spec = METHODS["tf.presets"]
+        original = spec.handler
+
+        async def nan(session, params):
+            return {"presets": [{"name": "x", "description": "x", "tf": {"opacity_scale": float("nan")}}]}
+        object.__setattr__(spec, "handler", nan)
+        try:
+            s.out.clear()
+            await s.session.handle_text('{"jsonrpc":"2.0","id":5,"method":"tf.presets"}')
+        finally:
+            object.__setattr__(spec, "handler", original)
+        return [json.loads(m) for m in s.out]
+    replies = run(tmp_path, go)
+    assert len(replies) == 1 and replies[0]["id"] == 5 and replies[0]["error"]["code"] == -32603

@@ -225,8 +225,15 @@ class Session:
 
     async def _call(self, req: Request) -> None:
         reply = await self.dispatcher.call(req, self)
-        if reply is not None and not self.closed:
-            self._send_json(reply)
+        if reply is None or self.closed:
+            return
+        try:
+            text = dumps(reply)
+        except ValueError:  # a result the wire cannot carry (NaN): a bug, answered, never silence
+            error_id = uuid.uuid4().hex[:12]
+            log.error("internal error %s: %s returned a non-finite number", error_id, req.method)
+            text = dumps(error_message(req.id, InternalError(error_id)))
+        self.emit(text)
 
     async def request(self, method: str, params: dict | None = None, request_id: str | int = "direct") -> Any:
         """Call one method as if it arrived as a message, and return its result.

@@ -6,6 +6,8 @@ the thesis's basis functions and the colormaps: it is the same evaluation the LU
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ...tf import PRESETS, TFError, TransferFunction
@@ -40,13 +42,19 @@ async def tf_sample(session: Session, params: dict) -> dict:
     except TFError as e:
         raise InvalidParams(f"/params/tf{e.path}: {e.message}", path=f"/params/tf{e.path}", reason="tf") from None
     lo, hi = tf.domain  # type: ignore[misc]
+    where = "/params/tf/domain"
     if "domain" in params:
         lo, hi = (float(v) for v in params["domain"])
-        if not lo < hi:
-            raise InvalidParams(f"/params/domain: needs lo < hi, got [{lo}, {hi}]", path="/params/domain",
-                                reason="domain")
+        where = "/params/domain"
+    # hi - lo must be finite too: [-1e308, 1e308] is two valid numbers but no usable interval.
+    if not (lo < hi and math.isfinite(hi - lo)):
+        raise InvalidParams(f"{where}: needs lo < hi with a finite width, got [{lo}, {hi}]", path=where,
+                            reason="domain")
     n = int(params.get("n", 256))
     values = np.linspace(lo, hi, n)
-    rgba = np.round(tf.evaluate(values), SAMPLE_DECIMALS)
+    with np.errstate(all="ignore"):
+        rgba = np.round(tf.evaluate(values), SAMPLE_DECIMALS)
+    if not np.isfinite(rgba).all():  # e.g. control points so far apart that their spacing overflows
+        raise InvalidParams("/params/tf: the TF has no finite value on this domain", path="/params/tf", reason="tf")
     return {"domain": [lo, hi], "n": n, "values": np.round(values, SAMPLE_DECIMALS).tolist(),
             "color": rgba[:, :3].tolist(), "opacity": rgba[:, 3].tolist()}
