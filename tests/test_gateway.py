@@ -334,8 +334,9 @@ def test_fair_sharing_between_sessions(server):
             await timed("b", b.render(sb, 32, 32))
             await asyncio.gather(*big)
             order = sorted(done, key=done.get)
+            # The order is the claim; how long a still takes depends on the machine's load
+            # (test_scheduler.py checks the same rotation deterministically).
             assert order.index("b") <= 1, (order, {k: round(v - t0, 3) for k, v in done.items()})
-            assert done["b"] - t0 < 1.3
     asyncio.run(go())
 
 
