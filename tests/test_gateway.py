@@ -198,7 +198,7 @@ def test_static_refuses_traversal_and_missing(server, path):
 
 
 def test_healthz(server):
-    status, headers, body = http_get(server, "/healthz")
+    status, headers, body = http_get(server, f"/healthz?token={TOKEN}")  # details need the token (issue 12)
     assert status == 200 and headers["content-type"] == "application/json"
     health = json.loads(body)
     assert health["ok"] is True and health["worker_alive"] is True
@@ -232,7 +232,7 @@ def test_killed_worker_is_restarted_and_next_render_works(server):
                 await c.render(scene, 16, 16)
             await c.update_scene(scene, render={"seed": 0})
             assert (await c.render(scene, 8, 8)).width == 8
-        status, _, body = http_get(server, "/healthz")
+        status, _, body = http_get(server, f"/healthz?token={TOKEN}")
         assert status == 200 and json.loads(body)["worker"]["pid"] == worker.pid
     asyncio.run(go())
 

@@ -4,9 +4,68 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
+import re
+import stat
 import sys
 from pathlib import Path
+
+#: C0/C1 control characters and the Unicode line/paragraph separators: what can end or fake a log line.
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def _escape_control(text: str) -> str:
+    return _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
+
+
+class SafeFormatter(logging.Formatter):
+    """Escapes control characters (newlines first) in a record's arguments before formatting.
+
+    Arguments carry what clients send (``server.hello``'s ``client``, paths, peers); a
+    newline in one would start a forged log line. The format strings are ours and stay
+    as written; tracebacks (``exc_info``) are formatted by logging after this, untouched.
+    """
+
+    def format(self, record: logging.LogRecord) -> str:
+        if record.args:
+            args = record.args if isinstance(record.args, tuple) else (record.args,)
+            escaped = tuple(_escape_control(a) if isinstance(a, str) else
+                            (_escape_control(str(a)) if isinstance(a, BaseException) else a) for a in args)
+            record = logging.makeLogRecord({**record.__dict__, "args": escaped if isinstance(record.args, tuple)
+                                            else escaped[0]})
+        elif isinstance(record.msg, str) and _CONTROL.search(record.msg.rstrip("\n")):
+            # A message logged without arguments may itself hold client text (f-strings).
+            record = logging.makeLogRecord({**record.__dict__, "msg": _escape_control(record.msg)})
+        return super().format(record)
+
+
+def read_token(args: argparse.Namespace) -> str | None:
+    """The websocket token from ``--token-file`` (or ``$VOLSERVE_TOKEN_FILE``), ``$VOLSERVE_TOKEN`` or ``--token``.
+
+    The file and the environment keep the secret out of the process list (``ps`` shows
+    every argument to every user of the machine); ``--token`` still works, with a warning.
+    """
+    log = logging.getLogger("volserve.cli")
+    sources = [n for n, v in (("--token", args.token), ("--token-file", args.token_file)) if v]
+    if len(sources) > 1:
+        raise SystemExit("volserve serve: give --token or --token-file, not both")
+    if args.token_file:
+        path = Path(args.token_file)
+        try:
+            mode = path.stat().st_mode
+            token = path.read_text().strip()
+        except OSError as e:
+            raise SystemExit(f"volserve serve: cannot read --token-file {path}: {e.strerror or e}") from None
+        if not token:
+            raise SystemExit(f"volserve serve: --token-file {path} is empty")
+        if mode & (stat.S_IRWXG | stat.S_IRWXO):
+            log.warning("token file %s is readable by other users (mode %o); chmod 600 it", path, mode & 0o777)
+        return token
+    if args.token:
+        log.warning("--token is visible to every user in the process list; use --token-file or VOLSERVE_TOKEN")
+        return args.token
+    return os.environ.get("VOLSERVE_TOKEN") or None
 
 
 def _json_arg(text: str | None):
@@ -76,13 +135,19 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    import logging
-    logging.basicConfig(level=os.environ.get("VOLSERVE_LOG", "INFO"),
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    handler = logging.StreamHandler()
+    handler.setFormatter(SafeFormatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    logging.basicConfig(level=os.environ.get("VOLSERVE_LOG", "INFO"), handlers=[handler])
+    if args.keyfile and not args.certfile:
+        raise SystemExit("volserve serve: --keyfile needs --certfile")
+    origins = list(args.allow_origin or [])
+    origins += [o for o in os.environ.get("VOLSERVE_ALLOW_ORIGINS", "").replace(",", " ").split() if o]
     from .net.gateway import run_server
     return run_server(host=args.host, port=args.port, data_dir=Path(args.data_dir) if args.data_dir else None,
-                      state_dir=Path(args.state_dir), token=args.token, config=args.config,
-                      limit_overrides=args.limit or ()) or 0
+                      state_dir=Path(args.state_dir), token=read_token(args), config=args.config,
+                      limit_overrides=args.limit or (), allow_origins=origins,
+                      certfile=args.certfile, keyfile=args.keyfile,
+                      **({"engine_factory": args.engine} if args.engine else {})) or 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -105,8 +170,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--port", type=int, default=8765)
     s.add_argument("--data-dir", default=os.environ.get("VOLSERVE_DATA_DIR"))
     s.add_argument("--state-dir", default=os.environ.get("VOLSERVE_STATE_DIR", "state"))
-    s.add_argument("--token", default=os.environ.get("VOLSERVE_TOKEN"))
+    s.add_argument("--token", default=None,
+                   help="websocket token; visible in the process list: prefer --token-file or $VOLSERVE_TOKEN")
+    s.add_argument("--token-file", default=os.environ.get("VOLSERVE_TOKEN_FILE"), metavar="FILE",
+                   help="read the token from FILE (mode 600; default $VOLSERVE_TOKEN_FILE)")
+    s.add_argument("--allow-origin", action="append", metavar="ORIGIN",
+                   help="also let pages from ORIGIN (https://host[:port]) open the websocket (repeatable; "
+                        "$VOLSERVE_ALLOW_ORIGINS adds a comma-separated list)")
+    s.add_argument("--certfile", default=os.environ.get("VOLSERVE_CERTFILE"), metavar="PEM",
+                   help="serve https/wss with this certificate chain")
+    s.add_argument("--keyfile", default=os.environ.get("VOLSERVE_KEYFILE"), metavar="PEM",
+                   help="private key for --certfile (if not inside it)")
     s.add_argument("--config", default=None, help="TOML/JSON file overriding limits (deploy/CONFIG.md)")
+    s.add_argument("--engine", default=None, metavar="MODULE:CLASS",
+                   help="render engine the worker runs (default: the GL engine; tests use fake_engine:FakeEngine)")
     s.add_argument("--limit", action="append", metavar="NAME=VALUE", help="override one limit (repeatable)")
     s.set_defaults(fn=cmd_serve)
 

@@ -3,8 +3,15 @@
 A thin pump (STYLE.md: keep I/O out of the core): websockets does the framing, the
 :class:`~.session.Session` holds state and handlers, :mod:`.protocol` parses and
 validates. Per connection there is one reader loop (messages -> session) and one
-writer task (session's outbox -> socket), so a slow client back-pressures only its
-own writer, never the render scheduler shared by everyone.
+writer task (session's :class:`~.outbox.Outbox` -> socket), so a slow client
+back-pressures only its own connection, never the render scheduler shared by everyone:
+above ``limits.max_outbox_bytes`` queued its requests are not read, and after
+``limits.send_stall_timeout_s`` without send progress it is dropped.
+
+The handshake checks, in order: the token (401), the ``Origin`` header against the
+allow-list (403; see :class:`OriginPolicy`), the connection limit (503). TLS is the
+stdlib's (``certfile``/``keyfile``); deploy/SECURITY.md says when to use it and when a
+reverse proxy.
 
 Start from Python::
 
@@ -19,10 +26,13 @@ from __future__ import annotations
 import asyncio
 import hmac
 import http
+import ipaddress
 import json
 import logging
 import mimetypes
 import signal
+import socket
+import ssl
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,8 +45,10 @@ from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request as HttpRequest, Response
 
 from ..render.worker import DEFAULT_ENGINE, RenderWorker, WorkerError
+from ..volume.paths import PathError, resolve_inside
 from .bus import SERVER_TOPIC
 from .limits import Limits
+from .outbox import Outbox
 from .scheduler import FrameScheduler
 from .session import Services, Session
 
@@ -61,6 +73,11 @@ WS_PATH = "/ws"
 #: Seconds stop() gives server.shutdown to reach the clients before it closes their sockets:
 #: enough to drain a small message on any live link, short enough for a service manager.
 SHUTDOWN_NOTICE_S = 1.0
+#: Longest URL path a static request may have. The page's longest path is under 40
+#: characters; 2048 is what browsers and proxies commonly allow. Longer gets 414.
+MAX_STATIC_PATH = 2048
+#: Host names that are this machine whatever the DNS says (RFC 6761 ``localhost``).
+LOOPBACK_NAMES = frozenset({"localhost", "localhost.localdomain"})
 
 
 @dataclass
@@ -79,6 +96,101 @@ class ServerConfig:
     worker_env: dict = field(default_factory=dict)
     still_delay: float = 0.3
     check_results: bool = False      # validate results against the schemas (tests)
+    #: origins allowed to open /ws besides the server's own and loopback ones ("https://viz.example.org")
+    allow_origins: tuple[str, ...] = ()
+    #: PEM certificate chain and key: serve https:// and wss:// (stdlib ssl); both or neither
+    certfile: Path | None = None
+    keyfile: Path | None = None
+
+
+def _origin_key(scheme: str, host: str, port: int | None) -> tuple[str, str, int] | None:
+    scheme, host = scheme.lower(), host.lower().strip("[]").rstrip(".")
+    if scheme not in ("http", "https") or not host:
+        return None
+    return scheme, host, port if port is not None else (443 if scheme == "https" else 80)
+
+
+def parse_origin(origin: str) -> tuple[str, str, int] | None:
+    """``scheme://host[:port]`` as (scheme, host, port) with the default port filled in; None if not an origin."""
+    try:
+        parts = urlsplit(origin.strip())
+        port = parts.port
+    except ValueError:
+        return None
+    if parts.path not in ("", "/") or parts.query or parts.fragment or parts.username or not parts.hostname:
+        return None
+    return _origin_key(parts.scheme, parts.hostname, port)
+
+
+def _is_ip(host: str) -> bool:
+    try:
+        ipaddress.ip_address(host)
+        return True
+    except ValueError:
+        return False
+
+
+def _is_loopback(host: str) -> bool:
+    if host in LOOPBACK_NAMES or host.endswith(".localhost"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class OriginPolicy:
+    """Which browser pages may open the websocket (issue 12, hole 2).
+
+    Without this, any page the user opens in a browser can connect to a server without a
+    token (a workstation's default) and list, open and render its data: browsers let
+    pages open websockets to any origin and only tell the server who they are in
+    ``Origin``. Allowed:
+
+    * no ``Origin`` header: not a browser (scripts, the Python client);
+    * an origin given with ``--allow-origin`` (exact ``scheme://host[:port]``);
+    * a loopback origin (``localhost``, ``127.0.0.0/8``, ``[::1]``, any port): a page
+      served by this machine;
+    * the server's own origin: the page it served, whose ``Origin`` equals the request's
+      ``Host`` - but only when that host is an IP literal or one of this machine's own
+      names. A ``Host`` naming some other domain is what a DNS-rebinding page sends
+      (``evil.example`` re-pointed at this address), so it must be listed explicitly.
+
+    Everything else, ``Origin: null`` included, gets HTTP 403.
+    """
+
+    def __init__(self, allowed: tuple[str, ...] | list[str] = (), own_names: tuple[str, ...] = ()) -> None:
+        self.allowed: set[tuple[str, str, int]] = set()
+        self.allow_null = False
+        for origin in allowed:
+            if origin.strip() == "null":
+                self.allow_null = True   # sandboxed iframes and file:// pages, only on request
+                continue
+            key = parse_origin(origin)
+            if key is None:
+                raise ValueError(f"--allow-origin {origin!r} is not an origin like https://host[:port]")
+            self.allowed.add(key)
+        names = {n.lower().rstrip(".") for n in own_names if n and n not in ("0.0.0.0", "::")}
+        try:
+            names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
+        except OSError:
+            pass
+        self.own_names = frozenset(n for n in names if n)
+
+    def allows(self, origin: str | None, host_header: str | None) -> bool:
+        if origin is None:
+            return True
+        if origin.strip() == "null":
+            return self.allow_null
+        key = parse_origin(origin)
+        if key is None:
+            return False
+        if key in self.allowed or _is_loopback(key[1]):
+            return True
+        if not host_header:
+            return False
+        own = parse_origin(f"{key[0]}://{host_header}")
+        return own == key and (_is_ip(key[1]) or key[1] in self.own_names)
 
 
 def engine_kwargs(config: ServerConfig) -> dict:
@@ -105,6 +217,9 @@ class Gateway:
                                  scheduler=self.scheduler, still_delay=config.still_delay,
                                  check_results=config.check_results)
         self.sessions: set[Session] = set()
+        self.outboxes: dict[Session, Outbox] = {}
+        self.origins = OriginPolicy(config.allow_origins, own_names=(config.host,))
+        self.ssl_context = _ssl_context(config.certfile, config.keyfile)
         self._server: Server | None = None
         self._worker_start: asyncio.Task | None = None
 
@@ -121,12 +236,13 @@ class Gateway:
             self._handler, self.config.host, self.config.port,
             process_request=self._process_request,
             max_size=self.limits.max_message_bytes,
+            ssl=self.ssl_context,
             # Frames are JPEG/PNG (already compressed) or raw floats for scripts on fast links;
             # deflate would cost gateway CPU on every frame for little gain.
             compression=None,
         )
-        log.info("volserve listening on http://%s:%s/ (data %s, state %s)", self.config.host, self.port,
-                 self.services.data_dir, self.services.state_dir)
+        log.info("volserve listening on %s://%s:%s/ (data %s, state %s)", "https" if self.ssl_context else "http",
+                 self.config.host, self.port, self.services.data_dir, self.services.state_dir)
 
     async def _start_worker(self) -> None:
         try:
@@ -146,9 +262,9 @@ class Gateway:
 
     @property
     def url(self) -> str:
-        """ws:// URL of the websocket endpoint."""
+        """ws:// (wss:// with TLS) URL of the websocket endpoint."""
         host = self.config.host if self.config.host not in ("0.0.0.0", "::", "") else "127.0.0.1"
-        return f"ws://{host}:{self.port}{WS_PATH}"
+        return f"{'wss' if self.ssl_context else 'ws'}://{host}:{self.port}{WS_PATH}"
 
     async def stop(self) -> None:
         if self._server is not None:
@@ -164,12 +280,11 @@ class Gateway:
         await self.worker.close()
 
     async def _announce_shutdown(self) -> None:
-        """``server.shutdown`` to every connection, and a short wait for it to leave the mailboxes."""
+        """``server.shutdown`` to every connection, and a short wait for it to leave the outboxes."""
         self.services.bus.publish(SERVER_TOPIC, "server.shutdown", {"reason": "the server is stopping"})
         deadline = time.monotonic() + SHUTDOWN_NOTICE_S
-        while time.monotonic() < deadline and any(len(s.subscriber) for s in self.sessions):
+        while time.monotonic() < deadline and any(len(s.subscriber) or o.nbytes for s, o in self.outboxes.items()):
             await asyncio.sleep(0.01)
-        await asyncio.sleep(0.05)  # the writers take it from the outboxes
 
     async def __aenter__(self) -> "Gateway":
         await self.start()
@@ -198,53 +313,77 @@ class Gateway:
                 return _response(http.HTTPStatus.UNAUTHORIZED, b"missing or wrong token: add ?token=... to the "
                                  b"URL or send Authorization: Bearer ...\n", "text/plain; charset=utf-8",
                                  {"WWW-Authenticate": 'Bearer realm="volserve"'})
+            origin = request.headers.get("Origin")
+            if not self.origins.allows(origin, request.headers.get("Host")):
+                log.warning("refused a websocket from origin %r (peer %s): not in the allow-list",
+                            origin, _peer(connection))
+                return _response(http.HTTPStatus.FORBIDDEN,
+                                 b"this page's origin may not use this server; its operator can allow it with "
+                                 b"volserve serve --allow-origin ORIGIN\n", "text/plain; charset=utf-8")
             if len(self.sessions) >= self.limits.max_connections:
                 return _response(http.HTTPStatus.SERVICE_UNAVAILABLE,
                                  f"server full: {self.limits.max_connections} connections\n".encode(),
                                  "text/plain; charset=utf-8")
             return None  # go on with the websocket handshake
         if path == "/healthz":
-            return self._health()
+            return self._health(self._authorized(request, parse_qs(parts.query)))
+        if len(path) > MAX_STATIC_PATH:
+            return _response(http.HTTPStatus.REQUEST_URI_TOO_LONG, b"path too long\n", "text/plain; charset=utf-8")
         return await asyncio.to_thread(self._static, path)
 
-    def _health(self) -> Response:
+    def _health(self, details: bool = False) -> Response:
+        """``{ok}`` for anyone (a load balancer needs no more); the rest only with the token.
+
+        Worker pid, GL strings and the last error help an attacker more than a probe, so
+        they need what ``/ws`` needs (the token, when the server has one).
+        ``worker_alive`` is the same bit as ``ok``, kept for older scripts.
+        """
         alive = self.worker.alive
-        body = {"ok": alive, "worker_alive": alive,
-                "worker": {"pid": self.worker.pid, "restarts": self.worker.restarts,
-                           "error": self.worker.last_error, "gl": self.worker.info},
-                "connections": len(self.sessions), "volumes_loaded": len(self.services.volumes)}
+        body: dict[str, Any] = {"ok": alive, "worker_alive": alive}
+        if details:
+            body.update({"worker": {"pid": self.worker.pid, "restarts": self.worker.restarts,
+                                    "error": self.worker.last_error, "gl": self.worker.info},
+                         "connections": len(self.sessions), "volumes_loaded": len(self.services.volumes),
+                         "outbox_bytes": sum(o.nbytes for o in self.outboxes.values())})
         # 503 while frames cannot be made, so a load balancer or compose healthcheck sees it.
         status = http.HTTPStatus.OK if alive else http.HTTPStatus.SERVICE_UNAVAILABLE
         return _response(status, json.dumps(body).encode(), "application/json", {"Cache-Control": "no-store"})
 
     def _static(self, url_path: str) -> Response:
-        rel = unquote(url_path).lstrip("/") or "index.html"
+        # One containment check (volume/paths.py), as for data files: ../, encoded %2e%2e,
+        # absolute paths, symlinks leading out, NUL, overlong or undecodable names -> 404.
         try:
-            target = (self.web_root / rel).resolve()
-        except (OSError, ValueError):
-            target = None
-        # Resolve first, then require the result under the web root: refuses ../, encoded
-        # %2e%2e, absolute paths and symlinks leading out, all in one check.
-        if (target is None or (target != self.web_root and self.web_root not in target.parents)
-                or "\x00" in rel):
-            return _not_found()
-        if target.is_dir():
-            target = target / "index.html"
-        if not target.is_file():
+            rel = unquote(url_path, errors="strict").lstrip("/")
+            target = resolve_inside(self.web_root, rel or "index.html")
+            if target.is_dir():
+                target = target / "index.html"
+            if not target.is_file():
+                return _not_found()
+            body = target.read_bytes()
+        except (PathError, OSError, ValueError):
             return _not_found()
         ctype = CONTENT_TYPES.get(target.suffix.lower()) or mimetypes.guess_type(target.name)[0] \
             or "application/octet-stream"
-        return _response(http.HTTPStatus.OK, target.read_bytes(), ctype, {"Cache-Control": "no-cache"})
+        return _response(http.HTTPStatus.OK, body, ctype, {"Cache-Control": "no-cache"})
 
     # -- websocket -----------------------------------------------------------------
     async def _handler(self, ws: ServerConnection) -> None:
-        outbox: asyncio.Queue[str | bytes | None] = asyncio.Queue()
-        session = Session(self.services, outbox.put_nowait, peer=_peer(ws))
+        outbox = Outbox(self.limits.max_outbox_bytes)
+        session = Session(self.services, outbox.put, peer=_peer(ws), wait_writable=outbox.wait_writable)
         self.sessions.add(session)
-        writer = asyncio.ensure_future(self._pump_out(ws, outbox))
+        self.outboxes[session] = outbox
+        writer = asyncio.ensure_future(self._pump_out(ws, outbox, session.id))
         log.info("session %s opened from %s", session.id, session.peer)
         try:
             async for message in ws:
+                if not outbox.writable:
+                    # Back-pressure: the client is not reading what we send; start no new work
+                    # for it until it does (its next messages wait in websockets' bounded
+                    # queue and then in TCP). The writer drops it if it never does.
+                    log.info("session %s: %d bytes unsent, reading paused", session.id, outbox.nbytes)
+                    await outbox.wait_writable()
+                    if outbox.closed:
+                        break
                 if isinstance(message, str):
                     await session.handle_text(message)
                 else:
@@ -255,6 +394,8 @@ class Gateway:
         finally:
             self.sessions.discard(session)
             await session.close()
+            outbox.close()          # frees every queued frame now, not when the tasks get collected
+            self.outboxes.pop(session, None)
             writer.cancel()
             try:
                 await writer
@@ -262,14 +403,45 @@ class Gateway:
                 pass
             log.info("session %s ended", session.id)
 
-    @staticmethod
-    async def _pump_out(ws: ServerConnection, outbox: asyncio.Queue) -> None:
+    async def _pump_out(self, ws: ServerConnection, outbox: Outbox, sid: str) -> None:
+        """Send the outbox in order; drop the connection after ``send_stall_timeout_s`` without progress.
+
+        Progress is a message handed to the socket or the transport's write buffer
+        shrinking (a big frame draining slowly is progress; a peer that reads nothing is not).
+        """
+        stall = float(self.limits.send_stall_timeout_s)
+        tick = min(1.0, stall / 4)
+        transport = ws.transport
         while True:
-            message = await outbox.get()
-            try:
-                await ws.send(message)  # waits while the socket's write buffer is above its high-water mark
-            except ConnectionClosed:
+            item = await outbox.get()
+            if item is None:
                 return
+            message, n = item
+            send = asyncio.ensure_future(ws.send(message))  # waits while above websockets' write limit
+            try:
+                buffered = None
+                while not send.done():
+                    await asyncio.wait({send}, timeout=tick)
+                    if send.done():
+                        break
+                    now_buffered = transport.get_write_buffer_size()
+                    if buffered is None or now_buffered < buffered:
+                        outbox.last_progress = time.monotonic()
+                    buffered = now_buffered
+                    if time.monotonic() - outbox.last_progress >= stall:
+                        log.warning("session %s dropped: nothing sent for %.0f s with %d bytes waiting "
+                                    "(limits.send_stall_timeout_s)", sid, stall, outbox.nbytes + buffered)
+                        outbox.close()
+                        transport.abort()  # a close handshake would queue behind the same stuck bytes
+                        return
+                send.result()
+            except ConnectionClosed:
+                outbox.close()
+                return
+            finally:
+                if not send.done():
+                    send.cancel()
+            outbox.done(n)
 
 
 def _peer(ws: ServerConnection) -> str:
@@ -293,6 +465,18 @@ def _not_found() -> Response:
     return _response(http.HTTPStatus.NOT_FOUND, b"not found\n", "text/plain; charset=utf-8")
 
 
+def _ssl_context(certfile: Path | str | None, keyfile: Path | str | None) -> ssl.SSLContext | None:
+    """A TLS server context from PEM files (stdlib defaults: TLS 1.2+, no compression); None without a cert."""
+    if certfile is None and keyfile is None:
+        return None
+    if certfile is None:
+        raise ValueError("--keyfile needs --certfile")
+    ctx = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
+    ctx.minimum_version = ssl.TLSVersion.TLSv1_2
+    ctx.load_cert_chain(str(certfile), str(keyfile) if keyfile else None)
+    return ctx
+
+
 async def serve(config: ServerConfig, started: Callable[[Gateway], None] | None = None) -> None:
     """Run a server until cancelled (or SIGINT/SIGTERM when run by :func:`run_server`)."""
     async with Gateway(config) as gateway:
@@ -305,7 +489,9 @@ def run_server(host: str = "127.0.0.1", port: int = 8765, data_dir: str | Path |
                state_dir: str | Path = "state", token: str | None = None, limits: Limits | None = None,
                web_root: str | Path | None = None, *, config: str | Path | None = None,
                limit_overrides: Iterable[str] = (), engine_factory: str = DEFAULT_ENGINE,
-               engine_kwargs: dict | None = None, worker_env: dict | None = None) -> None:
+               engine_kwargs: dict | None = None, worker_env: dict | None = None,
+               allow_origins: Iterable[str] = (), certfile: str | Path | None = None,
+               keyfile: str | Path | None = None) -> None:
     """Serve until SIGINT or SIGTERM (blocking). The entry point ``volserve serve`` calls.
 
     Args:
@@ -313,12 +499,15 @@ def run_server(host: str = "127.0.0.1", port: int = 8765, data_dir: str | Path |
         data_dir: the folder ``volume.list``/``volume.open`` see; nothing outside it is
             readable. None: an empty ``STATE_DIR/data`` (synthetic volumes and uploads only).
         state_dir: uploads (and later the job store) live here; created if missing.
-        token: if set, websocket clients must send ``?token=`` or ``Authorization: Bearer``.
+        token: if set, websocket clients must send ``?token=`` or ``Authorization: Bearer``
+            (and ``/healthz`` shows details only with it).
         limits: server limits; default :meth:`Limits.load` of ``config`` and ``limit_overrides``.
         web_root: folder served over HTTP (default: the repository's client/web).
         config: TOML/JSON file with a ``[limits]`` table (used when ``limits`` is None).
         limit_overrides: ``"name=value"`` strings applied over the config file.
         engine_factory, engine_kwargs, worker_env: the render engine to run in the worker.
+        allow_origins: browser origins allowed on ``/ws`` besides the server's own and loopback.
+        certfile, keyfile: PEM files: serve https/wss (stdlib ssl).
     """
     state = Path(state_dir)
     if data_dir is None:
@@ -327,7 +516,9 @@ def run_server(host: str = "127.0.0.1", port: int = 8765, data_dir: str | Path |
     server_config = ServerConfig(host=host, port=port, data_dir=Path(data_dir), state_dir=state,
                           token=token, limits=limits or Limits.load(config, limit_overrides),
                           web_root=Path(web_root) if web_root else None, engine_factory=engine_factory,
-                          engine_kwargs=dict(engine_kwargs or {}), worker_env=dict(worker_env or {}))
+                          engine_kwargs=dict(engine_kwargs or {}), worker_env=dict(worker_env or {}),
+                          allow_origins=tuple(allow_origins), certfile=Path(certfile) if certfile else None,
+                          keyfile=Path(keyfile) if keyfile else None)
 
     async def main() -> None:
         task = asyncio.ensure_future(serve(server_config))

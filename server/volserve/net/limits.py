@@ -66,6 +66,17 @@ class Limits:
     # holds a queued still or a loading volume; 32 is far beyond what a viewer needs and
     # stops a script from queueing unbounded work on the shared worker.
     max_pending_requests: int = 32
+    # Bytes queued for one connection before the gateway stops reading its requests
+    # (back-pressure; reading resumes below half). 64 MiB holds four 1024^2 raw float frames
+    # or hundreds of JPEG frames, far more than a viewer keeps in flight, and a reader on a
+    # 100 Mbit/s link drains it in about 5 s; 64 connections at the bound are 4 GiB. A client
+    # that never reads cannot grow the server past it plus its max_pending_requests replies.
+    max_outbox_bytes: int = 64 * MiB
+    # Seconds a connection may make no send progress (nothing drained while data waits)
+    # before it is dropped and its buffers freed. Longer than a phone's or a wifi roam's
+    # typical stall (a few seconds) and than websockets' 20 s keepalive, short enough that a
+    # non-reading client holds its memory for under a minute.
+    send_stall_timeout_s: int = 30
     # Lights per scene: Blinn-Phong sums over every light per shaded sample, so each costs
     # a few percent of a shaded frame; 8 is what the fixed-function era and VTK offer and
     # more than lighting design needs. More -> -32002 at /params/lights.

@@ -53,6 +53,27 @@ CHECKS: dict[str, Callable[[Limits, Any], None]] = {
 
 _METHOD_NAME = re.compile(r"^[a-z]+\.[a-z_]+$")
 
+#: Deepest JSON nesting a message may have (issue 12). The deepest valid request (a scene
+#: update: params/render/interactive/..., params/lights/i/color/k) nests 5 levels; schema
+#: validation and its error messages recurse once per level, so ~975 levels exhausted
+#: Python's stack and closed the connection. 32 leaves room for any future schema.
+MAX_JSON_DEPTH = 32
+
+
+def json_depth(obj: Any, limit: int = MAX_JSON_DEPTH) -> int:
+    """Nesting depth of a parsed JSON value (a scalar is 0), counted without recursion; stops past ``limit``."""
+    deepest, stack = 0, [(obj, 0)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, (dict, list)):
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > limit:
+                    return deepest
+            stack.extend((v, depth) for v in (value.values() if isinstance(value, dict) else value))
+    return deepest
+
 
 @dataclass(frozen=True)
 class MethodSpec:
@@ -151,6 +172,14 @@ def parse_message(text: str | bytes, table: Mapping[str, MethodSpec]) -> Request
         raise InvalidRequest("a request is a JSON object {jsonrpc, method, params?, id?}", path="")
     rid = obj.get("id")
     readable_id = rid if isinstance(rid, (str, int)) and not isinstance(rid, bool) else None
+    # Depth before any schema work: validators recurse per level (see MAX_JSON_DEPTH).
+    for key, value in obj.items():
+        if json_depth(value) > MAX_JSON_DEPTH - 1:
+            where = "/" + str(key).replace("~", "~0").replace("/", "~1")
+            exc0: RpcError = (InvalidParams if key == "params" else InvalidRequest)(
+                f"{where}: nests deeper than {MAX_JSON_DEPTH} levels", path=where, reason="depth")
+            exc0.request_id = readable_id
+            raise exc0
     err = best_match(schemas.validator("envelope.json#/$defs/request").iter_errors(obj))
     if err is not None:
         exc = InvalidRequest(_describe(err, ""), path=pointer(err, ""), data={"reason": str(err.validator)})

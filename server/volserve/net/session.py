@@ -38,7 +38,8 @@ from .bus import Bus
 from .errors import InternalError, InvalidParams, LimitExceeded, RenderFailed, RpcError, UnknownId, from_wire
 from .framing import pack_binary, unpack_binary
 from .limits import Limits
-from .protocol import Dispatcher, MethodSpec, Request, dumps, error_message, notification_message, pointer
+from .protocol import (MAX_JSON_DEPTH, Dispatcher, MethodSpec, Request, dumps, error_message, json_depth,
+                       notification_message, pointer)
 from .scheduler import FrameScheduler, FrameStream, StillLane
 from .volumes import LoadedVolume, Upload, VolumeCache
 
@@ -258,6 +259,9 @@ class Session:
         from .handlers.volumes import upload_chunk  # the handler modules import this one
         try:
             header, payload = unpack_binary(data)
+            if json_depth(header) > MAX_JSON_DEPTH:  # before the validator recurses into it (issue 12)
+                raise InvalidParams(f"binary upload header nests deeper than {MAX_JSON_DEPTH} levels",
+                                    path="", reason="depth")
             first = best_match(schemas.validator("binary.json#/$defs/upload").iter_errors(header))
             if first is not None:
                 # The path points into the binary header (there is no params object).
