@@ -53,7 +53,7 @@ all images empty             0            1      0      0
 one view only (no pairs)     0            —      —      0
 identical views              0            —      —      0
 constant (same gray) image   0            1      1      0
-one non-empty pixel          ≥ 0 (tiny)   ≤ 1    ≈ 0    ≈ 0 (finite)
+one non-empty pixel          ≤ 1 bit      ≤ 1    ≈ 0    ≈ 0 (finite)
 ==========================  ===========  =====  =====  =========================
 
 ``vde_scores`` is the vectorised numpy fast path used by the search;
