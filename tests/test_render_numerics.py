@@ -321,7 +321,7 @@ def test_slicing_shades_with_the_same_lights(renderer):
     img = renderer.render(sc, vol, W, H)
     gt = render_reference(sc, vol, W, H, step=1 / 8, jitter="midpoint")
     m = error_metrics(img, gt)
-    assert m["rmse"] < 2e-3 and m["max_abs"] < 0.03, m
+    assert m["rmse"] < 2e-4 and m["max_abs"] < 3e-3, m   # measured 1.6e-5 and 2.5e-4
 
 
 def test_a_light_edit_changes_the_image(renderer):

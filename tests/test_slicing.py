@@ -55,8 +55,9 @@ def test_homogeneous_slab_closed_form(renderer, projection, direction):
                np.array([half[0], half[1], -half[2] + 0.7 * 2 * half[2]])).reshape(H, W)
     expect = 1 - np.exp(-(-math.log(1 - a0)) * L)
     assert expect.max() > 0.5
-    np.testing.assert_allclose(img[..., 3], expect, atol=1e-4)
-    np.testing.assert_allclose(img[..., 1], 0.5 * expect, atol=1e-4)
+    # measured: 1.5e-6 orthographic, 6e-6 perspective (float32 blending over ~60 slices)
+    np.testing.assert_allclose(img[..., 3], expect, atol=2e-5)
+    np.testing.assert_allclose(img[..., 1], 0.5 * expect, atol=2e-5)
 
 
 def _phantom():
