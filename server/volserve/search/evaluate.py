@@ -8,9 +8,12 @@ along the camera's up axis), each framed like the server's default camera.
 
 **Shading.** Off by default during the search: the thesis rates opacity, and
 an unlit single-colour image is then a pure function of the accumulated
-opacity. Shading on makes surfaces' orientation visible; what it changes in
-the ratings is measured by ``python -m volserve.search.evaluate --shading``
-(numbers in the report of issue 7). Jitter is always off: the per-pixel hash
+opacity. What turning it on changes, measured with ``python -m
+volserve.search.evaluate DATASETS --sizes 64 --count 40 --compare-shading``
+(40 random Gaussian candidates, 6 views at 64², 2-core llvmpipe): lit
+evaluations take 1.3× (neghip) to 2.4× (engine) as long; the ratings' rank
+correlation lit vs unlit is 0.95 on engine and 1.00 on aneurism but −0.25 on
+neghip, whose smooth blobs get their structure only from the lighting. Jitter is always off: the per-pixel hash
 jitter is deterministic but adds pixel noise that the entropy rewards and
 the noise term penalises, neither of which is a property of the TF.
 
