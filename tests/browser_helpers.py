@@ -54,23 +54,30 @@ class ServerProcess:
     port: int = 0
     proc: subprocess.Popen | None = None
     external: bool = False
+    site: Path | None = None  # a folder put first on PYTHONPATH of the server and its workers
 
     @classmethod
-    def start(cls, state_dir: Path, data_dir: Path) -> "ServerProcess":
+    def start(cls, state_dir: Path, data_dir: Path, sitecustomize: str | None = None) -> "ServerProcess":
+        """Start a server; ``sitecustomize`` is Python run at start-up of every server process
+        (gateway and spawned workers alike), e.g. to monkeypatch a default."""
         ext = os.environ.get("VOLSERVE_TEST_SERVER_URL")
-        if ext:
+        if ext and sitecustomize is None:
             url = ext if ext.endswith("/") else ext + "/"
             if not _healthy(url):
                 pytest.fail(f"VOLSERVE_TEST_SERVER_URL={ext} does not answer /healthz")
             return cls(url=url, external=True)
         srv = cls(url="", state_dir=state_dir, data_dir=data_dir, port=_free_port())
+        if sitecustomize is not None:
+            srv.site = state_dir / "site"
+            srv.site.mkdir(exist_ok=True)
+            (srv.site / "sitecustomize.py").write_text(sitecustomize)
         srv._launch()
         return srv
 
     def _launch(self) -> None:
         assert self.state_dir is not None
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "server"), str(ROOT / "client")]
+        env["PYTHONPATH"] = os.pathsep.join(([str(self.site)] if self.site else []) + [str(ROOT / "server"), str(ROOT / "client")]
                                             + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
         self.log = open(self.state_dir / "server.log", "ab")
         self.proc = subprocess.Popen(
@@ -194,6 +201,19 @@ def canvas_signature(page, side: int = 48) -> dict:
             return { thumb: thumb.map((v, k) => v / Math.max(1, cnt[k])), distinct: colours.size,
                      mean, std: Math.sqrt(Math.max(0, sum2 / n - mean * mean)), width: c.width, height: c.height };
         }""", side)
+
+
+def canvas_mean_rgb(page) -> list[float]:
+    """Mean red, green and blue (0-255) of the frame canvas."""
+    return page.evaluate(
+        """() => {
+            const c = document.getElementById('view');
+            const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+            const s = [0, 0, 0];
+            for (let i = 0; i < d.length; i += 4) { s[0] += d[i]; s[1] += d[i + 1]; s[2] += d[i + 2]; }
+            const n = d.length / 4;
+            return s.map((v) => v / n);
+        }""")
 
 
 def signature_difference(a: dict, b: dict) -> float:

@@ -18,6 +18,7 @@ from browser_helpers import (
     ARTIFACTS,
     ServerProcess,
     binary_cases,
+    canvas_mean_rgb,
     canvas_signature,
     hash_for,
     launch_chromium,
@@ -143,7 +144,7 @@ def test_viewer_shows_orbits_and_edits(server, page):
     page.select_option("#compositing", "extinction")
     wait_for_still(page, after_seq=page.evaluate("volserve.stats.last.seq"))
 
-    # Screenshot: a PNG at the size asked for, through the render method.
+    # Screenshot: a PNG at the size asked for, through scene.render.
     page.fill("#shot-width", "320")
     page.fill("#shot-height", "200")
     with page.expect_download(timeout=120_000) as dl:
@@ -633,3 +634,484 @@ def test_clip_plane(server, page, browser):
     assert page.evaluate(_SCENE_GET_JS)["render"]["clip_planes"] == []
     assert offset.is_disabled()
     _no_errors(page)
+
+
+# -- one source of truth: server.hello ------------------------------------------------------------------------
+
+_HELLO_JS = "async () => (await volserve.rpc.call('server.hello', {})).capabilities"
+_OPTIONS_JS = "(sel) => [...document.querySelectorAll(sel + ' option')].map((o) => o.value)"
+_WEB = Path(__file__).resolve().parents[1] / "client" / "web"
+
+
+def _record_calls(page) -> None:
+    """Record every RPC method the page calls from now on (volserve.calls)."""
+    page.evaluate("""() => {
+        const rpc = volserve.rpc, call = rpc.call.bind(rpc);
+        volserve.calls = [];
+        rpc.call = (m, p, o) => { volserve.calls.push(m); return call(m, p, o); };
+    }""")
+
+
+def test_option_lists_are_hellos(server, page):
+    """Every list the page offers is server.hello's: renderers, compositing per renderer, colormaps,
+    basis forms with their parameter ranges and defaults, presets, light types and spaces."""
+    open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
+    wait_for_still(page)
+    caps = page.evaluate(_HELLO_JS)
+    renderers = [r["name"] for r in caps["renderers"]]
+    assert "slicing" in renderers  # issue 6: the page offers slicing
+    assert page.evaluate(_OPTIONS_JS, "#renderer") == renderers
+    assert page.evaluate(_OPTIONS_JS, "#tf-colormap") == caps["colormaps"]
+    assert page.evaluate(_OPTIONS_JS, "#tf-mode") == ["points", *caps["basis"]]
+    assert page.evaluate(_OPTIONS_JS, "#preset") == ["", *caps["presets"]]
+    assert page.evaluate(_OPTIONS_JS, "#light-space") == caps["light_spaces"]
+    assert page.eval_on_selector_all("#light-add button", "bs => bs.map(b => b.dataset.lightType)") == caps["light_types"]
+    # The renderer's description is shown under the selector.
+    current = page.evaluate("volserve.render.renderer")
+    about = next(r["description"] for r in caps["renderers"] if r["name"] == current)
+    assert page.locator("#renderer-about").inner_text() == about
+
+    # Basis forms: one slider per parameter, with the server's range, starting at its default.
+    kind = "double_gaussian" if "double_gaussian" in caps["basis"] else next(iter(caps["basis"]))
+    page.select_option("#tf-mode", kind)
+    page.wait_for_function("volserve.scheduler.idle")
+    sliders = page.eval_on_selector_all(
+        "#tf-basis-sliders input", "is => is.map(i => ({name: i.dataset.key, min: +i.min, max: +i.max, value: +i.value}))")
+    params = caps["basis"][kind]["params"]
+    assert [s["name"] for s in sliders] == [p["name"] for p in params]
+    for s, p in zip(sliders, params):
+        assert (s["min"], s["max"]) == (p["min"], p["max"]), (s, p)
+        assert s["value"] == pytest.approx(p["default"], abs=(p["max"] - p["min"]) / 200), (s, p)
+    basis = page.evaluate("volserve.tf.basis")
+    for p in params:  # "g1.mu" nests as {g1: {mu}}
+        v = basis
+        for k in p["name"].split("."):
+            v = v[k]
+        assert v == pytest.approx(p["default"]), p
+    wait_for_still(page)
+    _no_errors(page)
+
+
+def test_no_option_lists_or_defaults_in_the_page_source():
+    """The page's files hold no copy of a server table: no renderer, compositing, colormap, preset
+    or basis name as a string literal or an <option>, and no DEFAULT_RENDER."""
+    from volserve.net.handlers.server import capabilities
+    from volserve.net.session import Services  # noqa: F401  (capabilities needs only limits and backend)
+
+    class _Services:
+        limits = __import__("volserve.net.limits", fromlist=["Limits"]).Limits()
+        backend = None
+
+    caps = capabilities(_Services())
+    names = ({r["name"] for r in caps["renderers"]} | set(caps["compositing"]) | set(caps["colormaps"])
+             | set(caps["presets"]) | set(caps["basis"]))
+    found = []
+    for f in sorted(_WEB.rglob("*")):
+        if f.suffix not in (".js", ".html"):
+            continue
+        text = f.read_text()
+        for name in names:
+            for literal in (f"'{name}'", f'"{name}"', f"`{name}`", f">{name}<"):
+                if literal in text:
+                    found.append(f"{f.relative_to(_WEB)}: {literal}")
+        if "DEFAULT_RENDER" in text:
+            found.append(f"{f.relative_to(_WEB)}: DEFAULT_RENDER")
+    assert not found, "copies of server tables in the page:\n" + "\n".join(found)
+
+
+_PATCHED_DEFAULTS = '''
+# Test hook (tests/test_browser.py): other server defaults, in the gateway and every worker.
+import inspect
+
+def _patch_default(cls, name, value):
+    init = cls.__init__
+    params = list(inspect.signature(init).parameters)[1:]
+    defaults = list(init.__defaults__)
+    defaults[params.index(name) - (len(params) - len(defaults))] = value
+    init.__defaults__ = tuple(defaults)
+
+from volserve.render.options import Interactive, RenderOptions
+from volserve.render.scene import Light
+_patch_default(RenderOptions, "step", 1.25)
+_patch_default(Interactive, "scale", 0.35)
+_patch_default(Light, "intensity", 0.6)
+_patch_default(Light, "color", (1.0, 0.9, 0.7))
+'''
+
+
+def test_page_follows_the_servers_defaults(tmp_path_factory, datasets_dir, browser):
+    """Served with other defaults (render.step 1.25, interactive scale 0.35, a warm dimmer default
+    light), the page shows them, a new light gets them, and links leave them out."""
+    srv = ServerProcess.start(tmp_path_factory.mktemp("patched-state"), datasets_dir, sitecustomize=_PATCHED_DEFAULTS)
+    page = browser.new_context(viewport={"width": 1200, "height": 760}).new_page()
+    page.console_errors = []  # type: ignore[attr-defined]
+    page.on("console", lambda m: m.type == "error" and page.console_errors.append(m.text))
+    try:
+        open_viewer(page, srv.url + hash_for({"dataset": {"path": DATASET}}))
+        wait_for_still(page)
+        caps = page.evaluate(_HELLO_JS)
+        assert caps["defaults"]["render"]["step"] == 1.25 and caps["defaults"]["light"]["intensity"] == 0.6
+        assert float(page.locator("#step").input_value()) == 1.25
+        assert page.locator("#step-out").inner_text() == "1.25"
+        assert float(page.locator("#interactive-scale").input_value()) == 0.35
+        scene = page.evaluate(_SCENE_GET_JS)
+        assert scene["render"]["step"] == 1.25 and scene["lights"][0]["intensity"] == 0.6
+        page.click("[data-light-type=directional]")
+        page.wait_for_function("volserve.scheduler.idle && volserve.lights.lights.length === 2")
+        added = page.evaluate("volserve.lights.lights[1]")
+        assert added["id"] == "l2" and added["intensity"] == 0.6 and added["color"] == [1.0, 0.9, 0.7], added
+        assert page.locator("#light-intensity-out").inner_text() == "0.60"
+        # The link carries what differs from the defaults only.
+        _hash_written(page)
+        state = json.loads(base64.urlsafe_b64decode(page.url.split("#", 1)[1] + "=="))
+        assert "step" not in state["render"] and "interactive" not in state["render"], state["render"]
+        _no_errors(page)
+    finally:
+        page.context.close()
+        srv.stop()
+
+
+def test_a_renderer_the_page_never_heard_of(server, page):
+    """A server that lists one more renderer (hello rewritten on the way): the page offers it with
+    its own compositing forms, falling back to one it supports when switching."""
+    def rewrite(ws):
+        server_ws = ws.connect_to_server()
+
+        def from_server(message):
+            msg = json.loads(message) if isinstance(message, str) else None
+            caps = msg and isinstance(msg.get("result"), dict) and msg["result"].get("capabilities")
+            if caps:
+                caps["renderers"].append({"name": "splat_sheet", "description": "sheet-buffer splatting (test)",
+                                          "compositing": ["alpha"]})
+                message = json.dumps(msg)
+            ws.send(message)
+
+        server_ws.on_message(from_server)
+        ws.on_message(lambda m: server_ws.send(m))
+
+    page.route_web_socket("**/ws", rewrite)
+    open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
+    wait_for_still(page)
+    assert page.evaluate(_OPTIONS_JS, "#renderer")[-1] == "splat_sheet"
+    page.select_option("#compositing", "mip")
+    page.wait_for_function("volserve.scheduler.idle")
+    _record_updates = page.evaluate(_RECORD_UPDATES_JS)  # noqa: F841
+    page.evaluate("""() => { const s = volserve.scheduler; s.send = (p) => { volserve.sentPatches.push(p); return Promise.resolve(); }; }""")
+    page.select_option("#renderer", "splat_sheet")  # not sent on to the real server: it does not know it
+    page.wait_for_function("volserve.sentPatches.length > 0")
+    assert page.evaluate(_OPTIONS_JS, "#compositing") == ["alpha"]
+    assert page.evaluate("volserve.sentPatches")[-1]["render"] == {"renderer": "splat_sheet", "compositing": "alpha"}
+    assert page.locator("#renderer-about").inner_text() == "sheet-buffer splatting (test)"
+
+
+def test_slicing_renders(server, page):
+    """The renderer selector switches to 3D texture slicing: the compositing list narrows to its
+    forms, an unsupported form falls back, the server renders it, and it shows the same volume."""
+    open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
+    first = wait_for_still(page)
+    caps = page.evaluate(_HELLO_JS)
+    forms = {r["name"]: r["compositing"] for r in caps["renderers"]}
+    sig_ray = canvas_signature(page)
+    page.select_option("#compositing", "mip")
+    mip = wait_for_still(page, after_seq=first["seq"])
+    assert "mip" not in forms["slicing"]
+    page.select_option("#renderer", "slicing")
+    sliced = wait_for_still(page, after_seq=mip["seq"])
+    assert page.evaluate(_OPTIONS_JS, "#compositing") == forms["slicing"]
+    scene = page.evaluate(_SCENE_GET_JS)
+    assert scene["render"]["renderer"] == "slicing"
+    assert scene["render"]["compositing"] == caps["defaults"]["render"]["compositing"]  # mip fell back to the default
+    assert page.locator("#compositing").input_value() == scene["render"]["compositing"]
+    sig_slice = canvas_signature(page)
+    assert sig_slice["std"] > 5.0 and sig_slice["distinct"] > 16, "slicing shows nothing"
+    # The same TF and compositing through another renderer: the same picture, near enough.
+    assert signature_difference(sig_ray, sig_slice) < 0.15, "slicing shows another picture than ray casting"
+    # Its other form renders too, and looks different.
+    other = next(f for f in forms["slicing"] if f != scene["render"]["compositing"])
+    page.select_option("#compositing", other)
+    wait_for_still(page, after_seq=sliced["seq"])
+    assert page.evaluate(_SCENE_GET_JS)["render"]["compositing"] == other
+    _no_errors(page)
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.set_viewport_size({"width": 1400, "height": 900})
+    page.select_option("#compositing", scene["render"]["compositing"])
+    page.wait_for_timeout(400)
+    wait_for_still(page)
+    page.locator("#h-render").scroll_into_view_if_needed()
+    page.screenshot(path=str(ARTIFACTS / "slicing.png"))
+
+
+# -- the TF curve is the server's ------------------------------------------------------------------------------
+
+def test_tf_curve_is_tf_sample(server, page):
+    """The editor draws tf.sample's curve of the TF being edited (no JS basis functions or colormaps);
+    a preset's normalised TF comes from scene.update's answer, never from polling scene.get."""
+    open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
+    first = wait_for_still(page)
+    _record_calls(page)
+    presets = page.evaluate("volserve.presets.map(p => p.name)")
+    name = "gaussian-viridis" if "gaussian-viridis" in presets else presets[0]
+    page.select_option("#preset", name)
+    wait_for_still(page, after_seq=first["seq"])
+    page.wait_for_function("volserve.tfEditor.sampler.idle && volserve.tfEditor.curve !== null")
+    calls = page.evaluate("volserve.calls")
+    assert "scene.get" not in calls and "scene.update" in calls and "tf.sample" in calls, calls
+    server_tf = page.evaluate(_SCENE_GET_JS)["tf"]
+    assert page.evaluate("volserve.tf") == server_tf  # scene.update answered with the normalised TF
+    assert page.evaluate("volserve.tfEditor.getTF()")["basis"] == server_tf["basis"]
+    page.evaluate("volserve.calls = []")  # the scene.get above was the test's
+
+    def check_curve():
+        got = page.evaluate("""async () => {
+            const ed = volserve.tfEditor, c = ed.curve;
+            const ref = await volserve.rpc.call('tf.sample', {tf: ed.getTF(), volume: volserve.session.volumeId, n: c.n});
+            // Where the curve is drawn: near each sample's point the canvas shows the curve's bright line.
+            const cv = document.getElementById('tf-canvas'), dpr = window.devicePixelRatio || 1;
+            const g = cv.getContext('2d'), path = ed.curvePath();
+            // (Away from the control points' handles, which are drawn over the curve in their colour.)
+            const handles = ed.mode === 'points' ? ed.points.map((p) => ed._toScreen(p.x, ed._shown(p.rgba[3]))) : [];
+            const free = ([x, y]) => handles.every(([hx, hy]) => Math.hypot(hx - x, hy - y) > 8);
+            const lit = path.filter((p, i) => i % 8 === 4 && free(p)).map(([x, y]) => {
+                const d = g.getImageData(Math.round(x * dpr) - 2, Math.round(y * dpr) - 2, 5, 5).data;  // within 2 px
+                let best = 0;
+                for (let k = 0; k < d.length; k += 4) best = Math.max(best, d[k] + d[k + 1] + d[k + 2]);
+                return best;
+            });
+            return {curve: {values: c.values, opacity: c.opacity, color: c.color, domain: c.domain}, ref, lit};
+        }""")
+        for key in ("values", "opacity", "color", "domain"):
+            assert got["curve"][key] == got["ref"][key], key
+        assert min(got["lit"]) > 450, f"the curve is not drawn where tf.sample puts it: {got['lit']}"
+        return got
+
+    got = check_curve()
+    assert max(got["ref"]["opacity"]) > 0.05
+    # A points TF edited by hand: the curve follows the server's sample again.
+    page.select_option("#tf-mode", "points")
+    page.wait_for_function("volserve.scheduler.idle && volserve.tfEditor.sampler.idle")
+    tfbox = page.locator("#tf-canvas").bounding_box()
+    page.mouse.dblclick(tfbox["x"] + 0.3 * tfbox["width"], tfbox["y"] + 0.3 * tfbox["height"])
+    page.wait_for_function("volserve.scheduler.idle && volserve.tfEditor.sampler.idle")
+    page.wait_for_timeout(100)
+    check_curve()
+    assert "scene.get" not in page.evaluate("volserve.calls")
+    wait_for_still(page)
+    _no_errors(page)
+
+
+# -- lights ----------------------------------------------------------------------------------------------------
+
+def _light_ids(page) -> list[str]:
+    return page.eval_on_selector_all("#light-list li", "ls => ls.map(l => l.dataset.lightId)")
+
+
+def test_lights_panel(server, page):
+    """Add, move (sphere and angles), colour, dim, re-space and delete lights: each reaches the server
+    as scene.update lights and changes the frame; ids come from the server; max_lights stops adding."""
+    page.set_viewport_size({"width": 1400, "height": 900})
+    open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
+    first = wait_for_still(page)
+    caps = page.evaluate(_HELLO_JS)
+    assert _light_ids(page) == [l["id"] for l in caps["defaults"]["lights"]]
+    page.locator("#shading").check()
+    last = wait_for_still(page, after_seq=first["seq"])
+    assert page.locator("#light-note").inner_text() == ""
+    sig0 = canvas_signature(page)
+
+    def settled(prev):
+        return wait_for_still(page, after_seq=prev["seq"])
+
+    # Add a directional light: the server names it l2, the frame gets brighter on one side.
+    page.locator("#lights").scroll_into_view_if_needed()
+    page.evaluate(_RECORD_UPDATES_JS)
+    page.click("[data-light-type=directional]")
+    last = settled(last)
+    assert _light_ids(page) == ["l1", "l2"]
+    assert page.locator("#light-list li[aria-selected=true]").get_attribute("data-light-id") == "l2"
+    server_lights = page.evaluate(_SCENE_GET_JS)["lights"]
+    assert [l["id"] for l in server_lights] == ["l1", "l2"]
+    assert page.evaluate("volserve.sentPatches")[-1]["lights"][1].get("id") is None  # the server assigned it
+    sig1 = canvas_signature(page)
+    assert signature_difference(sig0, sig1) > 0.05, "adding a light did not change the frame"
+
+    # Move it by dragging on the sphere: interactive updates while dragging, a still on release.
+    before = page.evaluate("volserve.lights.selected.direction")
+    box = page.locator("#light-sphere").bounding_box()
+    cx, cy, r = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2, box["width"] / 2 - 7
+    page.evaluate(_RECORD_UPDATES_JS)
+    page.mouse.move(cx - 0.5 * r, cy - 0.5 * r)
+    page.mouse.down()
+    for i in range(1, 9):
+        page.mouse.move(cx - 0.5 * r + i * 0.17 * r, cy - 0.5 * r + i * 0.1 * r)
+        page.wait_for_timeout(30)
+    page.mouse.up()
+    last = settled(last)
+    moved = page.evaluate("volserve.lights.selected.direction")
+    assert moved != pytest.approx(before, abs=0.05)
+    assert page.evaluate(_SCENE_GET_JS)["lights"][1]["direction"] == pytest.approx(moved, abs=1e-6)
+    sent = [p for p in page.evaluate("volserve.sentPatches") if "lights" in p]
+    assert any(p["interacting"] for p in sent) and sent[-1]["interacting"] is False
+    assert all(len(p["lights"]) == 2 for p in sent)  # replaced whole
+    sig2 = canvas_signature(page)
+    assert signature_difference(sig1, sig2) > 0.03, "moving the light did not change the frame"
+
+    # By angles: from the right (azimuth 90°), level: it travels along -x in camera space.
+    page.fill("#light-azimuth", "90")
+    page.fill("#light-elevation", "0")
+    page.locator("#light-elevation").dispatch_event("change")
+    last = settled(last)
+    assert page.evaluate(_SCENE_GET_JS)["lights"][1]["direction"] == pytest.approx([-1, 0, 0], abs=1e-5)
+    sig3 = canvas_signature(page)
+
+    # Colour: a red light makes the picture redder.
+    rgb0 = canvas_mean_rgb(page)
+    page.evaluate("""() => { const c = document.getElementById('light-color'); c.value = '#ff0000';
+                             c.dispatchEvent(new Event('input', {bubbles: true})); }""")
+    last = settled(last)
+    assert page.evaluate(_SCENE_GET_JS)["lights"][1]["color"] == [1, 0, 0]
+    rgb1 = canvas_mean_rgb(page)
+    assert rgb1[0] - rgb1[1] > rgb0[0] - rgb0[1] + 1.0, (rgb0, rgb1)
+
+    # Space: world keeps the light where it is now (converted by the camera), so the frame stays.
+    page.select_option("#light-space", "world")
+    last = settled(last)
+    l2 = page.evaluate(_SCENE_GET_JS)["lights"][1]
+    assert l2["space"] == "world"
+    basis = page.evaluate("volserve.camera.basis()")
+    assert l2["direction"] == pytest.approx([-c for c in basis["right"]], abs=1e-4)  # -x of the camera, in the world
+    sig4 = canvas_signature(page)
+    assert signature_difference(sig4, canvas_signature(page)) < 0.02
+    # Intensity 0: the light goes dark and the frame comes back to the one-light picture.
+    page.fill("#light-intensity", "0")
+    page.locator("#light-intensity").dispatch_event("change")
+    last = settled(last)
+    assert page.evaluate(_SCENE_GET_JS)["lights"][1]["intensity"] == 0
+    assert signature_difference(sig0, canvas_signature(page)) < 0.03, "a light of intensity 0 still shows"
+    page.fill("#light-intensity", "1")
+    page.locator("#light-intensity").dispatch_event("change")
+    last = settled(last)
+
+    # A point light, placed by numbers.
+    page.click("[data-light-type=point]")
+    last = settled(last)
+    assert _light_ids(page) == ["l1", "l2", "l3"]
+    assert page.locator("#light-position").is_visible() and not page.locator("#light-direction").is_visible()
+    sig5 = canvas_signature(page)
+    assert signature_difference(sig4, sig5) > 0.03, "adding a point light did not change the frame"
+    page.fill("#light-x", "-60")
+    page.locator("#light-x").dispatch_event("change")
+    last = settled(last)
+    assert page.evaluate(_SCENE_GET_JS)["lights"][2]["position"][0] == -60
+    assert signature_difference(sig5, canvas_signature(page)) > 0.02, "moving the point light did not change the frame"
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.locator("#lights").scroll_into_view_if_needed()
+    page.wait_for_timeout(300)
+    page.screenshot(path=str(ARTIFACTS / "lights.png"))
+
+    # Delete both added lights: back to the one-light frame.
+    page.click("[aria-label='Delete light l3']")
+    last = settled(last)
+    page.click("[aria-label='Delete light l2']")
+    last = settled(last)
+    assert _light_ids(page) == ["l1"] and [l["id"] for l in page.evaluate(_SCENE_GET_JS)["lights"]] == ["l1"]
+    assert signature_difference(sig0, canvas_signature(page)) < 0.03, "deleting the lights did not restore the frame"
+
+    # The server's limit: at max_lights the add buttons are disabled.
+    limit = caps["limits"]["max_lights"]
+    for n in range(2, limit + 1):
+        page.click("[data-light-type=directional]")
+        page.wait_for_function(f"volserve.scheduler.idle && volserve.lights.lights.length === {n} && volserve.lights.pendingAdd === null")
+    assert page.locator("[data-light-type=directional]").is_disabled()
+    assert page.locator("[data-light-type=point]").is_disabled()
+    assert page.locator("#light-count").inner_text() == f"{limit} / {limit}"
+    page.click(f"[aria-label='Delete light l{limit}']")
+    page.wait_for_function("volserve.scheduler.idle")
+    assert not page.locator("[data-light-type=point]").is_disabled()
+    wait_for_still(page)
+    _no_errors(page)
+
+
+def test_lights_survive_a_link(server, page, browser):
+    """A link carries the lights; opening it restores them with their ids."""
+    open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
+    first = wait_for_still(page)
+    page.locator("#shading").check()
+    page.click("[data-light-type=point]")
+    wait_for_still(page, after_seq=first["seq"])
+    lights = page.evaluate(_SCENE_GET_JS)["lights"]
+    _hash_written(page)
+    other = _open_link_in_new_page(browser, page.url)
+    try:
+        assert other.evaluate(_SCENE_GET_JS)["lights"] == lights
+        assert other.eval_on_selector_all("#light-list li", "ls => ls.map(l => l.dataset.lightId)") == ["l1", "l2"]
+        assert other.locator("#shading").is_checked()
+    finally:
+        other.context.close()
+
+
+# -- rpc.js against binary.json --------------------------------------------------------------------------------
+
+def _schema_header_layouts() -> dict:
+    """binary.json's headers in the form of rpc.js's BINARY_HEADERS table, $refs resolved."""
+    schemas = Path(__file__).resolve().parents[1] / "proto" / "schemas"
+    docs = {f.name: json.loads(f.read_text()) for f in schemas.glob("*.json")}
+
+    def resolve(ref: str, base: str):
+        file, _, ptr = ref.partition("#")
+        node = docs[file or base]
+        for part in ptr.strip("/").split("/"):
+            node = node[part]
+        return node, file or base
+
+    def field(prop: dict, base: str) -> dict:
+        if "$ref" in prop:
+            ref = prop["$ref"]
+            if ref.endswith("envelope.json#/$defs/object_id"):
+                return {"kind": "object_id"}
+            if ref.endswith("envelope.json#/$defs/id"):
+                return {"kind": "request_id"}
+            return field(*resolve(ref, base))
+        if "const" in prop:
+            return {"kind": "const", "value": prop["const"]}
+        if "enum" in prop:
+            return {"kind": "enum", "values": prop["enum"]}
+        out = {"kind": prop["type"]}
+        out.update({k: prop[k] for k in ("minimum", "maximum") if k in prop})
+        return out
+
+    out = {}
+    for alt in docs["binary.json"]["oneOf"]:
+        d, base = resolve(alt["$ref"], "binary.json")
+        name = d["properties"]["type"]["const"]
+        groups = []
+        if "oneOf" in d:
+            groups.append(sorted(o["required"][0] for o in d["oneOf"]))
+        out[name] = {"required": sorted(d["required"]), "exactlyOne": groups,
+                     "additional": d.get("additionalProperties", True) is not False,
+                     "fields": {k: field(v, base) for k, v in d["properties"].items()}}
+    env = docs["envelope.json"]["$defs"]
+    out["_ids"] = {"object_id": {"pattern": env["object_id"]["pattern"], "minLength": env["object_id"]["minLength"],
+                                 "maxLength": env["object_id"]["maxLength"]},
+                   "request_id": env["id"]["oneOf"]}
+    return out
+
+
+def test_binary_header_layout_matches_schema(server, page):
+    """rpc.js's hand copy of the binary header layout (BINARY_HEADERS, ID_RULES) is binary.json's."""
+    open_viewer(page, server.url)
+    page_side = page.evaluate("""async () => {
+        const rpc = await import('./js/rpc.js');
+        const out = {};
+        for (const [name, h] of Object.entries(rpc.BINARY_HEADERS)) {
+            out[name] = {required: [...h.required].sort(), exactlyOne: h.exactlyOne.map((g) => [...g].sort()),
+                         additional: h.additional, fields: h.fields};
+        }
+        return {headers: out, ids: rpc.ID_RULES};
+    }""")
+    schema = _schema_header_layouts()
+    ids = schema.pop("_ids")
+    assert page_side["headers"] == schema
+    oid = page_side["ids"]["object_id"]
+    assert ids["object_id"] == {"pattern": f"^[{oid['charset']}]+$", "minLength": oid["minLength"], "maxLength": oid["maxLength"]}
+    assert ids["request_id"] == [{"type": "string", "maxLength": page_side["ids"]["request_id"]["maxLength"]}, {"type": "integer"}]

@@ -32,6 +32,7 @@ export class LightsPanel {
     this.size = size;
     this.q = (sel) => root.querySelector(sel);
     this.lights = [];
+    this.items = new Map(); // light id -> its list item
     this.selectedId = null;
     this.pendingAdd = null; // ids before an add: the new light is the one the server adds
     this.maxLights = Infinity;
@@ -167,40 +168,49 @@ export class LightsPanel {
     this.sphere.set(toView(l.direction, l.space, this.view().basis), l.color);
   }
 
+  /**
+   * One list item per light, kept across renders (keyed by id): an item rebuilt under the
+   * pointer would swallow the click that a blur-triggered edit (typing, then clicking ×) starts.
+   */
+  _item(l, i) {
+    const key = l.id || `new-${i}`;
+    let li = this.items.get(key);
+    if (!li) {
+      li = document.createElement('li');
+      li.className = 'light-item';
+      li.innerHTML = '<button type="button" class="light-pick"><span class="swatch"></span><span class="light-name"></span>'
+        + '<span class="light-what"></span></button><button type="button" class="light-delete small">×</button>';
+      const id = () => li.dataset.lightId;
+      li.querySelector('.light-pick').addEventListener('click', () => {
+        if (!id()) return;
+        this.selectedId = id();
+        this._render();
+      });
+      li.querySelector('.light-delete').addEventListener('click', () => { if (id()) this.remove(id()); });
+      this.items.set(key, li);
+    }
+    li.dataset.lightId = l.id || '';
+    li.setAttribute('aria-selected', String(l.id !== undefined && l.id === this.selectedId));
+    const sw = li.querySelector('.swatch');
+    sw.style.background = toHex(l.color || [1, 1, 1]);
+    sw.style.opacity = String(Math.min(1, 0.35 + 0.65 * Math.min(1, (l.intensity ?? 1) / 1.5)));
+    li.querySelector('.light-name').textContent = l.id || 'new';
+    li.querySelector('.light-what').textContent =
+      `${l.type} · ${l.space || ''}${l.intensity !== undefined ? ` · ${Number(l.intensity).toFixed(2)}` : ''}`;
+    li.querySelector('.light-pick').title = `Edit light ${l.id || i + 1}`;
+    const del = li.querySelector('.light-delete');
+    del.setAttribute('aria-label', `Delete light ${l.id || i + 1}`);
+    del.title = 'Delete this light';
+    del.disabled = !l.id;
+    return li;
+  }
+
   _render() {
     const list = this.q('#light-list');
-    list.replaceChildren(...this.lights.map((l, i) => {
-      const li = document.createElement('li');
-      li.className = 'light-item';
-      li.dataset.lightId = l.id || '';
-      li.setAttribute('aria-selected', String(l.id !== undefined && l.id === this.selectedId));
-      const pick = document.createElement('button');
-      pick.type = 'button';
-      pick.className = 'light-pick';
-      const sw = document.createElement('span');
-      sw.className = 'swatch';
-      sw.style.background = toHex(l.color || [1, 1, 1]);
-      sw.style.opacity = String(Math.min(1, 0.35 + 0.65 * Math.min(1, (l.intensity ?? 1) / 1.5)));
-      const name = document.createElement('span');
-      name.className = 'light-name';
-      name.textContent = l.id || 'new';
-      const what = document.createElement('span');
-      what.className = 'light-what';
-      what.textContent = `${l.type} · ${l.space || ''}${l.intensity !== undefined ? ` · ${Number(l.intensity).toFixed(2)}` : ''}`;
-      pick.append(sw, name, what);
-      pick.title = `Edit light ${l.id || i + 1}`;
-      pick.addEventListener('click', () => { if (l.id) { this.selectedId = l.id; this._render(); } });
-      const del = document.createElement('button');
-      del.type = 'button';
-      del.className = 'light-delete small';
-      del.textContent = '×';
-      del.setAttribute('aria-label', `Delete light ${l.id || i + 1}`);
-      del.title = 'Delete this light';
-      del.disabled = !l.id;
-      del.addEventListener('click', () => this.remove(l.id));
-      li.append(pick, del);
-      return li;
-    }));
+    const items = this.lights.map((l, i) => this._item(l, i));
+    const keep = new Set(items);
+    for (const [key, li] of this.items) if (!keep.has(li)) this.items.delete(key);
+    if (items.length !== list.children.length || items.some((li, i) => list.children[i] !== li)) list.replaceChildren(...items);
     const full = this.lights.length >= this.maxLights;
     for (const b of this.q('#light-add').querySelectorAll('button')) {
       b.disabled = full || this.pendingAdd !== null;

@@ -5,7 +5,6 @@
 // directly. RpcClient is the thin I/O layer on top.
 
 const MAX_HEADER_BYTES = 64 * 1024; // as the server (net/framing.py): headers are a few hundred bytes
-const FRAME_FORMATS = new Set(['jpeg', 'png', 'exr', 'raw']); // render.json#/$defs/format
 
 export const PARSE_ERROR = -32700;
 export const INVALID_REQUEST = -32600;
@@ -97,49 +96,103 @@ export function parseBinaryFrame(data) {
   }
   const header = parseJSON(text, 'binary header');
   if (!isObject(header)) throw parseError('binary header must be a JSON object');
-  if (header.type === 'frame') checkFrameHeader(header);
-  else if (header.type === 'upload') checkUploadHeader(header);
+  if (Object.hasOwn(BINARY_HEADERS, header.type)) checkHeader(header, header.type);
   else throw new ProtocolError(`binary header "type" must be "frame" or "upload", got ${JSON.stringify(header.type)}`, '/type');
   return { header, payload: bytes.subarray(4 + n) };
 }
 
-const OBJECT_ID = /^[A-Za-z0-9_.:-]{1,64}$/;
+/** envelope.json#/$defs/object_id (server-issued ids) and #/$defs/id (request ids: a string or an integer). */
+export const ID_RULES = Object.freeze({
+  object_id: Object.freeze({ charset: 'A-Za-z0-9_.:-', minLength: 1, maxLength: 64 }),
+  request_id: Object.freeze({ maxLength: 128 }),
+});
+const OBJECT_ID = new RegExp(`^[${ID_RULES.object_id.charset}]{${ID_RULES.object_id.minLength},${ID_RULES.object_id.maxLength}}$`);
+const REQUEST_ID_MAX = ID_RULES.request_id.maxLength;
 const isObjectId = (v) => typeof v === 'string' && OBJECT_ID.test(v);
-const isRequestId = (v) => (typeof v === 'string' && v.length <= 128) || isInt(v);
+const isRequestId = (v) => (typeof v === 'string' && v.length <= REQUEST_ID_MAX) || isInt(v);
 const isNumber = (v) => typeof v === 'number' && Number.isFinite(v);
 
-/** Frame header fields (proto/schemas/binary.json#/$defs/frame). */
-function checkFrameHeader(h) {
-  const has = (k) => h[k] !== undefined;
-  if (has('request') === has('subscription')) throw new ProtocolError('frame header must name exactly one of "request" and "subscription"');
-  if (has('request') && !isRequestId(h.request)) throw new ProtocolError('frame "request" must be a request id (string or integer)', '/request');
-  if (has('subscription') && !isObjectId(h.subscription)) throw new ProtocolError('frame "subscription" must be a subscription id', '/subscription');
-  for (const k of ['scene', 'seq', 'format', 'width', 'height', 'channels', 'dtype', 'render_ms', 'encode_ms', 'quality']) {
-    if (!has(k)) throw new ProtocolError(`frame header has no "${k}"`, `/${k}`);
+/**
+ * The binary headers of proto/schemas/binary.json, by hand: which fields each has, which are
+ * required, exactly-one-of groups, and each field's kind and bounds. A test
+ * (tests/test_browser.py, test_binary_header_layout_matches_schema) compares this table with
+ * the schema, so a field added there fails until it is added here.
+ * Kinds: object_id, request_id, integer, number, string, enum (values), const (value).
+ */
+export const BINARY_HEADERS = Object.freeze({
+  frame: Object.freeze({
+    required: ['type', 'scene', 'seq', 'format', 'width', 'height', 'channels', 'dtype', 'render_ms', 'encode_ms', 'quality'],
+    exactlyOne: [['request', 'subscription']],
+    additional: true,
+    fields: {
+      type: { kind: 'const', value: 'frame' },
+      request: { kind: 'request_id' },
+      subscription: { kind: 'object_id' },
+      scene: { kind: 'object_id' },
+      seq: { kind: 'integer', minimum: 0 },
+      version: { kind: 'integer', minimum: 0 },
+      format: { kind: 'enum', values: ['jpeg', 'png', 'exr', 'raw'] },
+      width: { kind: 'integer', minimum: 1 },
+      height: { kind: 'integer', minimum: 1 },
+      channels: { kind: 'integer', minimum: 1, maximum: 4 },
+      dtype: { kind: 'string' },
+      render_ms: { kind: 'number', minimum: 0 },
+      encode_ms: { kind: 'number', minimum: 0 },
+      quality: { kind: 'enum', values: ['interactive', 'still'] },
+      dropped: { kind: 'integer', minimum: 0 },
+    },
+  }),
+  upload: Object.freeze({
+    required: ['type', 'upload', 'offset'],
+    exactlyOne: [],
+    additional: false,
+    fields: {
+      type: { kind: 'const', value: 'upload' },
+      upload: { kind: 'object_id' },
+      offset: { kind: 'integer', minimum: 0 },
+    },
+  }),
+});
+
+/** Why `v` does not fit field spec `f`, or '' when it does. */
+function fieldProblem(v, f) {
+  const bounds = () => {
+    if (f.minimum !== undefined && v < f.minimum) return `at least ${f.minimum}`;
+    if (f.maximum !== undefined && v > f.maximum) return `at most ${f.maximum}`;
+    return '';
+  };
+  switch (f.kind) {
+    case 'const': return v === f.value ? '' : JSON.stringify(f.value);
+    case 'object_id': return isObjectId(v) ? '' : 'an id (1 to 64 of A-Z a-z 0-9 _ . : -)';
+    case 'request_id': return isRequestId(v) ? '' : `a request id (a string of at most ${REQUEST_ID_MAX} characters, or an integer)`;
+    case 'string': return typeof v === 'string' ? '' : 'a string';
+    case 'integer': if (!isInt(v)) return 'an integer'; return bounds() ? `an integer ${bounds()}` : '';
+    case 'number': if (!isNumber(v)) return 'a number'; return bounds() ? `a number ${bounds()}` : '';
+    case 'enum': return f.values.includes(v) ? '' : `one of ${f.values.join(', ')}`;
+    default: return `of unknown kind ${f.kind}`;
   }
-  if (!isObjectId(h.scene)) throw new ProtocolError('frame "scene" must be a scene id', '/scene');
-  if (!isInt(h.seq) || h.seq < 0) throw new ProtocolError('frame "seq" must be a non-negative integer', '/seq');
-  if (has('version') && (!isInt(h.version) || h.version < 0)) throw new ProtocolError('frame "version" must be a non-negative integer', '/version');
-  if (!FRAME_FORMATS.has(h.format)) throw new ProtocolError(`frame "format" ${JSON.stringify(h.format)} is not one of ${[...FRAME_FORMATS].join(', ')}`, '/format');
-  for (const k of ['width', 'height']) {
-    if (!isInt(h[k]) || h[k] < 1) throw new ProtocolError(`frame "${k}" must be a positive integer`, `/${k}`);
-  }
-  if (!isInt(h.channels) || h.channels < 1 || h.channels > 4) throw new ProtocolError('frame "channels" must be an integer from 1 to 4', '/channels');
-  if (typeof h.dtype !== 'string') throw new ProtocolError('frame "dtype" must be a string', '/dtype');
-  for (const k of ['render_ms', 'encode_ms']) {
-    if (!isNumber(h[k]) || h[k] < 0) throw new ProtocolError(`frame "${k}" must be a non-negative number`, `/${k}`);
-  }
-  if (h.quality !== 'interactive' && h.quality !== 'still') throw new ProtocolError('frame "quality" must be "interactive" or "still"', '/quality');
-  if (has('dropped') && (!isInt(h.dropped) || h.dropped < 0)) throw new ProtocolError('frame "dropped" must be a non-negative integer', '/dropped');
 }
 
-/** Upload chunk header (proto/schemas/binary.json#/$defs/upload). */
-function checkUploadHeader(h) {
-  for (const k of Object.keys(h)) {
-    if (!['type', 'upload', 'offset'].includes(k)) throw new ProtocolError(`upload header has an unknown field "${k}"`, `/${k}`);
+/** Check a binary header against its layout in BINARY_HEADERS. */
+function checkHeader(h, type) {
+  const layout = BINARY_HEADERS[type];
+  for (const group of layout.exactlyOne) {
+    if (group.filter((k) => h[k] !== undefined).length !== 1) {
+      throw new ProtocolError(`${type} header must name exactly one of ${group.map((k) => `"${k}"`).join(' and ')}`);
+    }
   }
-  if (!isObjectId(h.upload)) throw new ProtocolError('upload header needs an upload id', '/upload');
-  if (!isInt(h.offset) || h.offset < 0) throw new ProtocolError('upload "offset" must be a non-negative integer', '/offset');
+  for (const k of layout.required) {
+    if (h[k] === undefined) throw new ProtocolError(`${type} header has no "${k}"`, `/${k}`);
+  }
+  for (const [k, v] of Object.entries(h)) {
+    const f = layout.fields[k];
+    if (!f) {
+      if (!layout.additional) throw new ProtocolError(`${type} header has an unknown field "${k}"`, `/${k}`);
+      continue;
+    }
+    const problem = fieldProblem(v, f);
+    if (problem) throw new ProtocolError(`${type} "${k}" must be ${problem}, got ${JSON.stringify(v)}`, `/${k}`);
+  }
 }
 
 /**
@@ -170,7 +223,7 @@ export function checkEnvelope(msg) {
     if (typeof msg.method !== 'string' || msg.method === '' || msg.method.length > 64) throw new ProtocolError('"method" must be a string of 1 to 64 characters', '/method');
     if ('params' in msg && !isObject(msg.params) && !Array.isArray(msg.params)) throw new ProtocolError('"params" must be an object or array', '/params');
     if ('id' in msg) {
-      if (!isRequestId(msg.id)) throw new ProtocolError('"id" must be a string (at most 128 characters) or an integer', '/id');
+      if (!isRequestId(msg.id)) throw new ProtocolError(`"id" must be a string (at most ${REQUEST_ID_MAX} characters) or an integer`, '/id');
       return { kind: 'request', id: msg.id, method: msg.method, params: msg.params };
     }
     return { kind: 'notification', method: msg.method, params: msg.params };

@@ -145,8 +145,14 @@ export class TFEditor {
   }
 
   // -- geometry ---------------------------------------------------------------------
+  /** The canvas's drawing area in CSS px: inside its border, where the bitmap is shown 1:1. */
+  _box() {
+    const c = this.canvas;
+    const r = c.getBoundingClientRect();
+    return { left: r.left + c.clientLeft, top: r.top + c.clientTop, width: c.clientWidth, height: c.clientHeight };
+  }
   _plot() {
-    const r = this.canvas.getBoundingClientRect();
+    const r = this._box();
     return { x0: PAD.l, y0: PAD.t, w: Math.max(1, r.width - PAD.l - PAD.r), h: Math.max(1, r.height - PAD.t - PAD.b) };
   }
   _toScreen(x, a) {
@@ -161,7 +167,7 @@ export class TFEditor {
     return [lo + t * (hi - lo), clamp01(1 - (sy - p.y0) / p.h)];
   }
   _eventPos(e) {
-    const r = this.canvas.getBoundingClientRect();
+    const r = this._box();
     return [e.clientX - r.left, e.clientY - r.top];
   }
   // The curve shows opacity with opacity_scale applied (as tf.sample gives it); a handle sits
@@ -436,7 +442,7 @@ export class TFEditor {
 
   draw() {
     const c = this.canvas;
-    const r = c.getBoundingClientRect();
+    const r = this._box();
     const dpr = window.devicePixelRatio || 1;
     const W = Math.max(1, Math.round(r.width * dpr));
     const H = Math.max(1, Math.round(r.height * dpr));
