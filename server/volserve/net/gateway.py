@@ -24,12 +24,14 @@ or, inside an event loop, ``async with Gateway(ServerConfig(...)) as gw: ...``.
 from __future__ import annotations
 
 import asyncio
+import ctypes
 import hmac
 import http
 import ipaddress
 import json
 import logging
 import mimetypes
+import os
 import signal
 import socket
 import ssl
@@ -485,6 +487,25 @@ async def serve(config: ServerConfig, started: Callable[[Gateway], None] | None 
         await asyncio.Future()  # forever; cancellation unwinds through Gateway.stop
 
 
+def release_big_buffers_to_os(threshold: int = 1 << 20) -> bool:
+    """glibc: serve every allocation of ``threshold`` bytes or more from its own mmap, always.
+
+    Why: glibc raises its mmap threshold after the first large free (up to 32 MiB), so later
+    frames come from the heap, and a heap freed in the middle is not given back: on issue 12's
+    probe the gateway kept 4.6 GiB after the client that caused it had gone. With a fixed
+    threshold each freed frame returns to the OS at once (the outbox bound keeps the peak
+    small; this keeps the valley low). A ``MALLOC_MMAP_THRESHOLD_`` in the environment wins.
+    Returns whether it was applied.
+    """
+    if "MALLOC_MMAP_THRESHOLD_" in os.environ:
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        return bool(libc.mallopt(-3, threshold))   # -3: M_MMAP_THRESHOLD (malloc.h)
+    except (OSError, AttributeError):              # not glibc (musl, macOS): nothing to tune
+        return False
+
+
 def run_server(host: str = "127.0.0.1", port: int = 8765, data_dir: str | Path | None = None,
                state_dir: str | Path = "state", token: str | None = None, limits: Limits | None = None,
                web_root: str | Path | None = None, *, config: str | Path | None = None,
@@ -509,6 +530,7 @@ def run_server(host: str = "127.0.0.1", port: int = 8765, data_dir: str | Path |
         allow_origins: browser origins allowed on ``/ws`` besides the server's own and loopback.
         certfile, keyfile: PEM files: serve https/wss (stdlib ssl).
     """
+    release_big_buffers_to_os()
     state = Path(state_dir)
     if data_dir is None:
         data_dir = state / "data"
