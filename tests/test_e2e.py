@@ -29,9 +29,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _health(port: int) -> dict | None:
+def _health(port: int, token: str | None = None) -> dict | None:
+    """/healthz; with the token it has the worker's details (issue 12: not without)."""
+    query = f"?token={token}" if token else ""
     try:
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/healthz", timeout=2) as r:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/healthz{query}", timeout=2) as r:
             return json.loads(r.read())
     except urllib.error.HTTPError as e:
         return json.loads(e.read() or b"{}")
@@ -167,7 +169,7 @@ def test_stream_follows_camera_and_drops_stale_frames(server):
 def test_worker_killed_is_restarted(server):
     from volserve_client import AsyncClient
     url, port = server
-    pid = _health(port)["worker"]["pid"]
+    pid = _health(port, TOKEN)["worker"]["pid"]
 
     async def go():
         async with await AsyncClient.connect(url, token=TOKEN) as c:
@@ -179,7 +181,7 @@ def test_worker_killed_is_restarted(server):
             return before, after
     before, after = run(go())
     np.testing.assert_allclose(before, after, atol=1e-6)
-    h = _health(port)
+    h = _health(port, TOKEN)
     assert h["worker"]["pid"] != pid and h["worker"]["restarts"] >= 1
 
 
