@@ -1005,7 +1005,9 @@ def test_lights_panel(server, page):
     assert signature_difference(sig5, canvas_signature(page)) > 0.02, "moving the point light did not change the frame"
 
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    page.locator("#lights").scroll_into_view_if_needed()
+    page.click("#light-list li[data-light-id=l2] .light-pick")  # the directional one: its sphere shows
+    assert page.locator("#light-direction").is_visible()
+    page.evaluate("document.getElementById('h-lights').scrollIntoView({block: 'start'})")
     page.wait_for_timeout(300)
     page.screenshot(path=str(ARTIFACTS / "lights.png"))
 

@@ -14,14 +14,15 @@ import { OrbitCamera } from './camera.js';
 import { FrameViewer } from './viewer.js';
 import { TFEditor } from './tfeditor.js';
 import { UpdateScheduler, mergeRender } from './updates.js';
-import { ViewLink } from './urlstate.js';
+import { ViewLink, renderDiff } from './urlstate.js';
 import { Messages, describeError } from './messages.js';
-import { FrameStats, fmtBytes } from './stats.js';
+import { FrameStats } from './stats.js';
 import { ClipPanel, defaultClip, halfDiagonal } from './clipping.js';
 import { LightsPanel } from './lights.js';
 import { RenderControls, CameraControls } from './controls.js';
-import { DatasetPicker, PresetPicker, datasetKey, datasetName, presetFits } from './datasets.js';
+import { DatasetPicker, PresetPicker, datasetKey, datasetName, presetFits, showVolumeInfo } from './datasets.js';
 import { ScreenshotPanel } from './screenshot.js';
+import { foldableSections } from './panels.js';
 
 const STREAM_MAX_SIDE = 1024; // cap on the streamed frame size (device pixels): bandwidth and server time
 const RESIZE_SETTLE_MS = 200;
@@ -30,22 +31,6 @@ const $ = (id) => document.getElementById(id);
 const clone = (v) => (v === undefined || v === null ? v : JSON.parse(JSON.stringify(v)));
 const same = (a, b) => JSON.stringify(a) === JSON.stringify(b);
 
-/** The fields of `render` that differ from the server's defaults: what a link needs to carry. */
-function renderDiff(render, defaults) {
-  if (!render) return undefined;
-  if (!defaults) return clone(render);
-  const out = {};
-  for (const [k, v] of Object.entries(render)) {
-    if (k === 'interactive' || k === 'material') {
-      const d = defaults[k] || {};
-      const sub = Object.fromEntries(Object.entries(v || {}).filter(([kk, vv]) => !same(vv, d[kk])));
-      if (Object.keys(sub).length) out[k] = sub;
-    } else if (!same(v, defaults[k])) {
-      out[k] = clone(v);
-    }
-  }
-  return out;
-}
 
 class App {
   constructor() {
@@ -117,6 +102,7 @@ class App {
       onProtocolError: (e) => this._error(e, 'Server sent a bad message'),
       onError: (e) => this._error(e, 'Could not start the viewer'),
     });
+    foldableSections(document.querySelector('.panel'));
     $('tf-opacity-scale').addEventListener('input', (e) => { $('tf-opacity-scale-out').value = Number(e.target.value).toFixed(2); });
     new ResizeObserver(() => {
       clearTimeout(this.resizeTimer);
@@ -228,7 +214,7 @@ class App {
       }
       if (!info) return;
       this.dataset = ds;
-      this._showInfo(info);
+      showVolumeInfo(info);
       this.tfEditor.setHistogram(info.histogram, info.value_range);
       this.clipPanel.setVolume(info);
       this.datasets.select(ds);
@@ -315,17 +301,6 @@ class App {
     this.renderControls.show(this.render);
     this.clipPanel.setRender(this.render);
     this.lights.setShading(Boolean(this.render && this.render.shading));
-  }
-
-  _showInfo(info) {
-    const parts = [];
-    if (info.name) parts.push(info.name);
-    if (info.dims) parts.push(info.dims.join('×'));
-    if (info.dtype) parts.push(info.dtype);
-    if (info.spacing) parts.push(`spacing ${info.spacing.map((s) => +Number(s).toPrecision(3)).join(', ')}`);
-    if (info.value_range) parts.push(`range [${info.value_range.map((v) => +Number(v).toPrecision(4)).join(', ')}]`);
-    if (info.bytes) parts.push(fmtBytes(info.bytes));
-    $('volume-info').textContent = parts.join(' · ');
   }
 
   // -- frames -----------------------------------------------------------------------

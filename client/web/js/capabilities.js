@@ -8,6 +8,10 @@ const isObject = (v) => v !== null && typeof v === 'object' && !Array.isArray(v)
 const names = (v) => (Array.isArray(v) ? v.filter((x) => typeof x === 'string') : []);
 const clone = (v) => (v === undefined ? undefined : JSON.parse(JSON.stringify(v)));
 
+// Parameter names as the thesis writes them (µ, σ); any other name is shown as it is.
+const SYMBOLS = { mu: 'µ', sigma: 'σ' };
+const paramLabel = (name) => name.split('.').map((part) => SYMBOLS[part] || part).join(' ');
+
 export class Capabilities {
   /** @param {object} caps server.hello's `capabilities` */
   constructor(caps = {}) {
@@ -66,8 +70,9 @@ export class Capabilities {
     return Object.entries(this.basis).map(([kind, spec]) => ({
       kind,
       label: (spec && (spec.label || spec.title)) || kind.replace(/_/g, ' '),
+      description: (spec && spec.description) || '',
       params: (spec && Array.isArray(spec.params) ? spec.params : []).map((p) => ({
-        name: String(p.name), label: p.label || String(p.name).replace('.', ' '),
+        name: String(p.name), label: p.label || paramLabel(String(p.name)),
         default: Number(p.default), min: Number(p.min), max: Number(p.max),
       })),
     }));

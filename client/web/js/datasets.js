@@ -108,3 +108,15 @@ export class PresetPicker {
   /** A preset with a fixed domain (e.g. Hounsfield units) that this volume's values span, if any. */
   fitting(info) { return this.presets.find((p) => p.tf && p.tf.domain && presetFits(p, info)) || null; }
 }
+
+/** The one-line description of the open volume in the top bar. */
+export function showVolumeInfo(info) {
+  const parts = [];
+  if (info.name) parts.push(info.name);
+  if (info.dims) parts.push(info.dims.join('×'));
+  if (info.dtype) parts.push(info.dtype);
+  if (info.spacing) parts.push(`spacing ${info.spacing.map((s) => +Number(s).toPrecision(3)).join(', ')}`);
+  if (info.value_range) parts.push(`range [${info.value_range.map((v) => +Number(v).toPrecision(4)).join(', ')}]`);
+  if (info.bytes) parts.push(fmtBytes(info.bytes));
+  $('volume-info').textContent = parts.join(' · ');
+}

@@ -18,6 +18,9 @@ const fromHex = (hex) => [1, 3, 5].map((i) => r6(parseInt(hex.slice(i, i + 2), 1
 const NEW_FROM = normalize([-0.6, 0.6, 0.5]);
 const NEW_POINT = [1, 1, 0];
 
+/** A coordinate short enough for its box: 3 significant digits, at most 2 decimals. */
+const fmtCoord = (v) => String(+v.toFixed(Math.max(0, Math.min(2, 2 - Math.floor(Math.log10(Math.abs(v) || 1))))));
+
 export class LightsPanel {
   /**
    * @param {HTMLElement} root the panel's section
@@ -232,13 +235,16 @@ export class LightsPanel {
       const { azimuth, elevation } = anglesOfDirection(l.direction);
       this._setValue('#light-azimuth', azimuth.toFixed(1));
       this._setValue('#light-elevation', elevation.toFixed(1));
+      this.q('#light-angles-hint').textContent = l.space === 'world'
+        ? 'Where it comes from; 0°, 0° is +z of the volume.'
+        : 'Where it comes from; 0°, 0° is the eye (a headlight).';
       this._showSphere(l);
     }
     if (Array.isArray(l.position)) {
       const step = String(+(this.size() / 20).toPrecision(2));
       ['#light-x', '#light-y', '#light-z'].forEach((id, k) => {
         this.q(id).step = step;
-        this._setValue(id, String(+Number(l.position[k]).toPrecision(6)));
+        this._setValue(id, fmtCoord(Number(l.position[k])));
       });
     }
     this.q('#light-color').value = toHex(l.color || [1, 1, 1]);

@@ -288,7 +288,7 @@ export class TFEditor {
     readout.textContent = isPoints
       ? (sel ? `point ${this.selected + 1}/${this.points.length}: value ${fmt(sel.x)}, opacity ${sel.rgba[3].toFixed(3)}`
         : `${this.points.length} points — drag, double-click adds, right-click or Delete removes`)
-      : `${form ? form.label : this.mode} on [${fmt(this.domain[0])}, ${fmt(this.domain[1])}]`;
+      : (form && form.description) || `${this.mode} on [${fmt(this.domain[0])}, ${fmt(this.domain[1])}]`;
     if (!isPoints) this._buildSliders();
   }
 

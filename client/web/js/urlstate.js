@@ -73,3 +73,26 @@ export class ViewLink {
     if (state) this.onLink(state);
   }
 }
+
+const clone = (v) => JSON.parse(JSON.stringify(v));
+const same = (a, b) => JSON.stringify(a) === JSON.stringify(b);
+
+/**
+ * The fields of `render` that differ from the server's defaults (server.hello defaults.render):
+ * what a link needs to carry. A link then follows the server's defaults for everything else.
+ */
+export function renderDiff(render, defaults) {
+  if (!render) return undefined;
+  if (!defaults) return clone(render);
+  const out = {};
+  for (const [k, v] of Object.entries(render)) {
+    if (k === 'interactive' || k === 'material') {
+      const d = defaults[k] || {};
+      const sub = Object.fromEntries(Object.entries(v || {}).filter(([kk, vv]) => !same(vv, d[kk])));
+      if (Object.keys(sub).length) out[k] = sub;
+    } else if (!same(v, defaults[k])) {
+      out[k] = clone(v);
+    }
+  }
+  return out;
+}
