@@ -379,7 +379,10 @@ class App {
       this.seqAtUpdate = this.stats.lastSeq;
       this._adoptParts(res.parts, patch);
     } catch (e) {
-      if (gen === this.session.generation) this._error(e, 'Scene update refused');
+      if (gen === this.session.generation) {
+        this._error(e, 'Scene update refused');
+        this._revert(patch);
+      }
       throw e;
     }
   }
@@ -401,6 +404,17 @@ class App {
     }
     if (parts.lights && !s.waiting('lights')) this.lights.setLights(parts.lights);
     if (patch.preset !== undefined) this.presetPicker.show(this.presetName);
+  }
+
+  /** A refused edit: the panels show the scene as the server still holds it. */
+  _revert(patch) {
+    const scene = this.session.scene;
+    if (!scene) return;
+    if (patch.lights && !this.scheduler.waiting('lights')) this.lights.setLights(scene.lights);
+    if (patch.render && !this.scheduler.waiting('render')) {
+      this.render = clone(scene.render);
+      this._showRender();
+    }
   }
 
   /** Resolves once every edit was answered. */
