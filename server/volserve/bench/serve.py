@@ -39,7 +39,7 @@ def _start_server(data_dir: str | None) -> tuple[subprocess.Popen, str]:
     for _ in range(300):
         try:
             with urllib.request.urlopen(f"http://127.0.0.1:{port}/healthz", timeout=1) as r:
-                if json.loads(r.read()).get("worker_alive"):
+                if json.loads(r.read()).get("ok"):  # /healthz without the token says only ok or not
                     return proc, f"ws://127.0.0.1:{port}/ws"
         except OSError:
             pass
