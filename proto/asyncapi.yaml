@@ -44,6 +44,10 @@ channels:
         $ref: '#/components/messages/volumeCommitRequest'
       volumeCommitResult:
         $ref: '#/components/messages/volumeCommitResult'
+      volumeCancelRequest:
+        $ref: '#/components/messages/volumeCancelRequest'
+      volumeCancelResult:
+        $ref: '#/components/messages/volumeCancelResult'
       volumeInfoRequest:
         $ref: '#/components/messages/volumeInfoRequest'
       volumeInfoResult:
@@ -172,6 +176,20 @@ operations:
         $ref: '#/channels/ws'
       messages:
         - $ref: '#/channels/ws/messages/volumeCommitResult'
+        - $ref: '#/channels/ws/messages/error'
+  volumeCancel:
+    action: receive
+    title: volume.cancel
+    summary: "Stop an upload in progress or a pending volume.open/volume.commit (that call answers -32008)."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/volumeCancelRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/volumeCancelResult'
         - $ref: '#/channels/ws/messages/error'
   volumeInfo:
     action: receive
@@ -516,6 +534,33 @@ components:
               properties:
                 result:
                   $ref: './schemas/volume.json#/$defs/opened'
+    volumeCancelRequest:
+      name: volume.cancel
+      title: volume.cancel request
+      summary: "Stop an upload in progress or a pending volume.open/volume.commit."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: volume.cancel
+                params:
+                  $ref: './schemas/volume.json#/$defs/cancel_params'
+    volumeCancelResult:
+      name: volume.cancel result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/volume.json#/$defs/cancel_result'
     volumeInfoRequest:
       name: volume.info
       title: volume.info request

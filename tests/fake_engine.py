@@ -51,7 +51,8 @@ def load_volume(spec: dict):
     from pathlib import Path
     if "path" in spec:
         from volserve.volume.readers import open_volume
-        return open_volume(Path(spec["path"]))
+        from volserve.volume.specs import open_options
+        return open_volume(Path(spec["path"]), **open_options(spec))
     if "synthetic" in spec:
         from volserve.volume.synthetic import make_synthetic
         return make_synthetic(spec["synthetic"])

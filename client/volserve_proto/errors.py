@@ -18,7 +18,8 @@ Class tree::
     ├── FileNotFound              -32004  no such file in the data directory
     ├── BadVolume                 -32005  file exists but is not a readable volume
     ├── RenderFailed              -32006  the renderer could not produce the frame
-    └── UploadError               -32007  upload incomplete or inconsistent
+    ├── UploadError               -32007  upload incomplete or inconsistent
+    └── Cancelled                 -32008  the client cancelled the call (volume.cancel)
 
 Messages are meant for a person: they say what was wrong and, where it helps, what to do.
 Internal errors never carry a traceback to the client (the error id links to the log).
@@ -31,7 +32,7 @@ from typing import Any, ClassVar
 __all__ = [
     "RpcError", "ParseError", "InvalidRequest", "MethodNotFound", "InvalidParams", "InternalError",
     "UnknownId", "LimitExceeded", "PathOutsideDataDir", "FileNotFound", "BadVolume", "RenderFailed",
-    "UploadError", "ERRORS_BY_CODE", "from_wire",
+    "UploadError", "Cancelled", "ERRORS_BY_CODE", "from_wire",
 ]
 
 
@@ -186,11 +187,18 @@ class UploadError(RpcError):
     default_message = "upload incomplete or inconsistent"
 
 
+class Cancelled(RpcError):
+    """A volume.open or volume.commit that volume.cancel stopped; ``data.path`` names the call's field."""
+
+    code = -32008
+    default_message = "cancelled"
+
 
 ERRORS_BY_CODE: dict[int, type[RpcError]] = {
     cls.code: cls
     for cls in (ParseError, InvalidRequest, MethodNotFound, InvalidParams, InternalError, UnknownId,
-                LimitExceeded, PathOutsideDataDir, FileNotFound, BadVolume, RenderFailed, UploadError)
+                LimitExceeded, PathOutsideDataDir, FileNotFound, BadVolume, RenderFailed, UploadError,
+                Cancelled)
 }
 
 

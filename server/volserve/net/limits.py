@@ -59,6 +59,13 @@ class Limits:
     # Upload chunk payload: 1 MiB keeps each binary message far below max_message_bytes and
     # lets the connection interleave requests (scene edits) between chunks.
     upload_chunk_bytes: int = 1 * MiB
+    # Files in one upload (volume.upload {files}): a DICOM series comes one file per slice;
+    # 4096 holds a 0.5 mm whole-body CT (about 3600 slices) and bounds the bookkeeping per upload.
+    max_upload_files: int = 4096
+    # Bytes one connection keeps in uploads on the server's disk (uploads in progress plus the
+    # volumes committed from them, until closed): two max_volume_bytes volumes stored as files.
+    # Past it a person closes an uploaded volume before sending the next. More -> -32002.
+    max_upload_bytes_per_connection: int = 2 * GiB
     # Concurrent websocket connections: they all share one render worker; past ~64 each
     # gets too small a share to be interactive, so refuse (HTTP 503) rather than degrade all.
     max_connections: int = 64
@@ -151,6 +158,16 @@ class Limits:
     def check_volume_bytes(self, nbytes: int, path: str | None = None) -> None:
         if nbytes > self.max_volume_bytes:
             raise LimitExceeded("max_volume_bytes", nbytes, self.max_volume_bytes, path=path)
+
+    def check_upload_files(self, count: int, nbytes: int, path: str | None = None) -> None:
+        """A file upload: at most max_upload_files files holding at most twice max_volume_bytes
+        (stored data may shrink 2x on load, as volume.open assumes)."""
+        if count > self.max_upload_files:
+            raise LimitExceeded("max_upload_files", count, self.max_upload_files, path=path)
+        if nbytes > 2 * self.max_volume_bytes:
+            raise LimitExceeded("max_volume_bytes", nbytes, self.max_volume_bytes, path=path, message=(
+                f"the files hold {nbytes} bytes, more than twice max_volume_bytes={self.max_volume_bytes}: "
+                "too big to fit once read (server.hello lists the limits)"))
 
     def check_count(self, limit: str, current: int, path: str | None = None) -> None:
         """Raise if adding one more object would exceed the named per-connection limit."""

@@ -47,9 +47,17 @@ Handler = Callable[[Any, Any], Awaitable[Any]]
 #: Stateless limit checks a method may name (run after its params schema): name -> check(limits, params).
 CHECKS: dict[str, Callable[[Limits, Any], None]] = {
     "image": lambda limits, p: limits.check_image(int(p["width"]), int(p["height"])),
-    "volume_bytes": lambda limits, p: limits.check_volume_bytes(
-        math.prod(int(d) for d in p["dims"]) * ITEMSIZE[p["dtype"]], path="/params/dims"),
+    "volume_bytes": lambda limits, p: _check_upload_bytes(limits, p),
 }
+
+
+def _check_upload_bytes(limits: Limits, p: Any) -> None:
+    """volume.upload: raw voxels within max_volume_bytes; files within twice it (stored data may
+    shrink 2x on load, float64 -> float32, as volume.open assumes) and max_upload_files."""
+    if "files" not in p:
+        limits.check_volume_bytes(math.prod(int(d) for d in p["dims"]) * ITEMSIZE[p["dtype"]], path="/params/dims")
+        return
+    limits.check_upload_files(len(p["files"]), sum(int(f["bytes"]) for f in p["files"]), path="/params/files")
 
 _METHOD_NAME = re.compile(r"^[a-z]+\.[a-z_]+$")
 

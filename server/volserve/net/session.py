@@ -351,12 +351,9 @@ class Session:
         self.free_key(vol.key)
 
     def remove_file(self, path: Path) -> None:
-        def rm() -> None:
-            try:
-                path.unlink()
-            except FileNotFoundError:
-                pass
-        self.services.background(asyncio.to_thread(rm))
+        """Delete an upload's file, or its folder of files (net/uploads.py), in the background."""
+        from .uploads import remove_tree
+        self.services.background(asyncio.to_thread(remove_tree, path))
 
     def delete_scene(self, sid: str) -> None:
         """Forget a scene: its subscriptions end and the worker drops its state."""

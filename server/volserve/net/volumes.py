@@ -1,4 +1,4 @@
-"""Volumes as the gateway holds them: shared descriptions, data-directory paths, uploads.
+"""Volumes as the gateway holds them: shared descriptions, data-directory paths (uploads: uploads.py).
 
 The gateway keeps a volume's description (for ``volume.info``, default cameras and a new
 scene's first TF), never its voxels: the render worker loads the voxels from the spec the
@@ -15,7 +15,7 @@ import asyncio
 import logging
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Awaitable, Callable
 
@@ -24,6 +24,7 @@ from ..volume import VolumeError
 from ..volume.paths import PathError, resolve_inside
 from .errors import (BadVolume, FileNotFound, InternalError, InvalidParams, LimitExceeded, PathOutsideDataDir,
                      RenderFailed)
+from .uploads import Upload  # noqa: F401 - the session's uploads; defined with the upload forms
 
 log = logging.getLogger("volserve.net.volumes")
 
@@ -175,23 +176,3 @@ def resolve_data_path(data_dir: Path, rel: str) -> Path:
             raise FileNotFound(f"{rel!r}: no such file or folder in the data directory "
                                "(volume.list shows what is there)") from None
         raise FileNotFound(f"{rel!r}: {str(e).split(': ', 1)[-1]}", reason=e.kind) from None
-
-
-@dataclass
-class Upload:
-    """A volume arriving in binary chunks at offsets that are multiples of ``chunk``."""
-
-    id: str
-    name: str
-    dims: tuple[int, int, int]
-    dtype: str
-    spacing: tuple[float, float, float]
-    endian: str
-    nbytes: int
-    chunk: int
-    path: Path
-    received: set[int] = field(default_factory=set)
-
-    @property
-    def n_chunks(self) -> int:
-        return -(-self.nbytes // self.chunk)

@@ -13,6 +13,7 @@ from ...tf.basis import BASIS_PARAMS
 from ...volume.synthetic import SYNTHETIC
 from ..protocol import NOTIFICATIONS
 from ..session import Services, Session
+from ..uploads import upload_capabilities
 from . import method
 
 log = logging.getLogger("volserve.net.session")
@@ -37,6 +38,7 @@ def capabilities(services: Services) -> dict:
         "light_types": list(LIGHT_TYPES),
         "light_spaces": list(LIGHT_SPACES),
         "formats": list(FORMATS),
+        "upload": upload_capabilities(),
         "limits": services.limits.to_json(),
         "gl": dict(getattr(services.backend, "info", {}) or {}),
         "notifications": list(NOTIFICATIONS),

@@ -16,10 +16,11 @@ from typing import Callable
 from ...volume import VolumeError
 from ...volume.readers import list_datasets
 from ...volume.synthetic import describe_synthetic
-from ..errors import BadVolume, InvalidParams, LimitExceeded, RpcError, UnknownId, UploadError
-from ..protocol import ITEMSIZE
+from ..errors import BadVolume, Cancelled, InvalidParams, LimitExceeded, RpcError, UnknownId, UploadError
+from ..protocol import ITEMSIZE, current_request
 from ..session import OpenVolume, Session, new_id
-from ..volumes import LoadedVolume, Upload, resolve_data_path
+from ..uploads import cancel_load, file_upload, raw_upload, remove_tree, track_load, upload_bytes
+from ..volumes import LoadedVolume, resolve_data_path
 from . import method
 
 log = logging.getLogger("volserve.net.session")
@@ -59,8 +60,32 @@ async def volume_open(session: Session, params: dict) -> dict:
         key = "synthetic:" + json.dumps(synth, sort_keys=True, separators=(",", ":"))
         spec = {"synthetic": synth}
         where = "/params/synthetic"
-    loaded = await acquire(session, key, spec, where, is_file="path" in params)
+    loaded = await cancellable(session, acquire(session, key, spec, where, is_file="path" in params),
+                               what=f"opening {params.get('path') or 'the synthetic volume'}", where=where)
     return add_volume(session, key, spec, loaded)
+
+
+async def cancellable(session: Session, load, what: str, where: str, keys: tuple[str, ...] = ()) -> LoadedVolume:
+    """Await ``load`` where ``volume.cancel`` can stop it: by this request's id, or by ``keys``.
+
+    Raises:
+        Cancelled: volume.cancel stopped it (the shared load lost this reference; the worker
+            is told to stop when nobody else waits for it).
+    """
+    fut = asyncio.ensure_future(load)
+    req = current_request.get(None)
+    if req is not None and not req.notification:
+        track_load(session, "request:" + json.dumps(req.id), fut)
+    for key in keys:
+        track_load(session, key, fut)
+    try:
+        return await fut
+    except asyncio.CancelledError:
+        task = asyncio.current_task()
+        if task is not None and task.cancelling():
+            fut.cancel()
+            raise  # the connection went away: no answer to give
+        raise Cancelled(f"{what} was cancelled (volume.cancel)", path=where) from None
 
 
 async def acquire(session: Session, key: str, spec: dict, where: str, is_file: bool,
@@ -122,25 +147,33 @@ async def volume_close(session: Session, params: dict) -> dict:
 @method("volume.upload", params="volume.json#/$defs/upload_params", result="volume.json#/$defs/upload_result",
         checks=("volume_bytes",))
 async def volume_upload(session: Session, params: dict) -> dict:
+    """Raw voxels (dims, dtype) or files the worker parses with the readers of volume.open (files)."""
     session.check_volume_count()
     limits = session.limits
-    x, y, z = (int(d) for d in params["dims"])
-    dtype = params["dtype"]
-    nbytes = x * y * z * ITEMSIZE[dtype]
-    limits.check_volume_bytes(nbytes, path="/params/dims")  # also in the core; kept for direct callers
     uid = new_id("u")
-    path = session.services.uploads_dir / f"{uid}.raw"
-
-    def create() -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb") as fh:
-            fh.truncate(nbytes)  # sparse: chunks land at their offsets in any order
-
-    await asyncio.to_thread(create)
-    session.uploads[uid] = Upload(uid, params["name"], (x, y, z), dtype,
-                                  tuple(float(s) for s in params.get("spacing", (1.0, 1.0, 1.0))),  # type: ignore[arg-type]
-                                  params.get("endian", "little"), nbytes, limits.upload_chunk_bytes, path)
-    return {"upload": uid, "bytes": nbytes, "chunk_bytes": limits.upload_chunk_bytes}
+    uploads = session.services.uploads_dir
+    if "files" in params:
+        limits.check_upload_files(len(params["files"]), sum(int(f["bytes"]) for f in params["files"]),
+                                  path="/params/files")  # also in the core; kept for direct callers
+        up = file_upload(uid, params, limits.upload_chunk_bytes, uploads)
+        where = "/params/files"
+    else:
+        if "raw" in params:
+            raise InvalidParams("/params/raw: describes a raw file of a files upload; raw voxels give dims and dtype",
+                                path="/params/raw", reason="upload form")
+        up = raw_upload(uid, params, ITEMSIZE[params["dtype"]], limits.upload_chunk_bytes, uploads)
+        limits.check_volume_bytes(up.nbytes, path="/params/dims")  # also in the core; kept for direct callers
+        where = "/params/dims"
+    held = upload_bytes(session)
+    if held + up.nbytes > limits.max_upload_bytes_per_connection:
+        raise LimitExceeded("max_upload_bytes_per_connection", held + up.nbytes,
+                            limits.max_upload_bytes_per_connection, path=where, message=(
+                                f"this upload ({up.nbytes} bytes) and the {held} bytes this connection already keeps "
+                                f"in uploads exceed max_upload_bytes_per_connection="
+                                f"{limits.max_upload_bytes_per_connection}; close an uploaded volume first"))
+    await asyncio.to_thread(up.create)
+    session.uploads[uid] = up
+    return up.result()
 
 
 async def upload_chunk(session: Session, header: dict, payload: bytes) -> None:
@@ -148,6 +181,9 @@ async def upload_chunk(session: Session, header: dict, payload: bytes) -> None:
     up = session.uploads.get(header["upload"])
     if up is None:
         raise UnknownId("upload", header["upload"], path="/upload")
+    if up.committing is not None:
+        raise UploadError(f"upload {up.id} is committed; the server reads it now and takes no more chunks",
+                          path="/upload", data={"upload": up.id})
     offset = int(header["offset"])
     if offset % up.chunk or offset >= up.nbytes:
         raise UploadError(f"upload {up.id}: offset {offset} must be a multiple of chunk_bytes={up.chunk} "
@@ -156,15 +192,7 @@ async def upload_chunk(session: Session, header: dict, payload: bytes) -> None:
     if len(payload) != expected:
         raise UploadError(f"upload {up.id}: chunk at offset {offset} has {len(payload)} bytes, "
                           f"expected {expected}", data={"upload": up.id, "offset": offset})
-
-    def write() -> None:
-        fd = os.open(up.path, os.O_WRONLY)
-        try:
-            os.pwrite(fd, payload, offset)
-        finally:
-            os.close(fd)
-
-    await asyncio.to_thread(write)
+    await asyncio.to_thread(up.write, offset, payload)
     up.received.add(offset // up.chunk)
 
 
@@ -175,20 +203,53 @@ async def volume_commit(session: Session, params: dict) -> dict:
     up = session.uploads.get(uid)
     if up is None:
         raise UnknownId("upload", uid, path="/params/upload")
+    if up.committing is not None:
+        raise UploadError(f"upload {uid} is being committed already", path="/params/upload", reason="committing")
     missing = sorted(set(range(up.n_chunks)) - up.received)
     if missing:
         raise UploadError(f"upload {uid}: {len(missing)} of {up.n_chunks} chunks missing "
                           f"(first at offset {missing[0] * up.chunk}); send them, then commit again",
                           path="/params/upload", data={"missing": len(missing)})
-    del session.uploads[uid]  # it counted against max_volumes_per_connection already
     key = f"upload:{uid}"
-    spec = {"raw": {"path": str(up.path), "dims": list(up.dims), "dtype": up.dtype,
-                    "spacing": list(up.spacing), "endian": up.endian}}
+    spec = dict(up.spec, upload_bytes=up.nbytes)
+    root = up.root
+
+    def remove() -> None:
+        session.services.background(asyncio.to_thread(remove_tree, root))
+
+    up.committing = asyncio.get_running_loop().create_future()  # chunks are refused from now on
     try:
-        loaded = await acquire(session, key, spec, "/params/upload", is_file=True,
-                               on_free=lambda: session.remove_file(up.path), name=up.name)
+        loaded = await cancellable(session, acquire(session, key, spec, "/params/upload", is_file=True,
+                                                    on_free=remove, name=up.name),
+                                   what=f"reading upload {uid} ({up.name!r})", where="/params/upload",
+                                   keys=(f"upload:{uid}",))
     except BadVolume as e:
-        session.remove_file(up.path)
-        text = e.message.replace(str(up.path), repr(up.name))
+        remove()
+        text = e.message.replace(str(root) + os.sep, "").replace(str(root), repr(up.name))
         raise UploadError(f"upload {uid} is not a valid volume: {text}", path="/params/upload") from None
+    except BaseException:
+        remove()  # a failed or cancelled load keeps no cache entry, so nothing else frees the files
+        raise
+    finally:
+        up.committing.cancel()
+        session.uploads.pop(uid, None)  # spent either way; it counted against max_volumes_per_connection
     return add_volume(session, key, spec, loaded)
+
+
+@method("volume.cancel", params="volume.json#/$defs/cancel_params", result="volume.json#/$defs/cancel_result")
+async def volume_cancel(session: Session, params: dict) -> dict:
+    """Stop an upload (bytes still arriving: it is dropped with its files) or a load in flight
+    (a commit reading the upload, a volume.open): that call answers −32008."""
+    if "upload" in params:
+        uid = params["upload"]
+        up = session.uploads.get(uid)
+        if up is None:
+            raise UnknownId("upload", uid, path="/params/upload")
+        if up.committing is None:
+            del session.uploads[uid]
+            session.services.background(asyncio.to_thread(remove_tree, up.root))
+            return {"cancelled": True, "phase": "upload"}
+        up.cancelled = True
+        return {"cancelled": cancel_load(session, f"upload:{uid}"), "phase": "loading"}
+    stopped = cancel_load(session, "request:" + json.dumps(params["request"]))
+    return {"cancelled": stopped, "phase": "loading" if stopped else "none"}
