@@ -86,7 +86,8 @@ def _with_spacing(vol: Volume, spacing: Any) -> Volume:
     """The same voxels with a caller-given spacing (overrides what the file says)."""
     try:
         return Volume(vol.data, spacing=tuple(spacing), name=vol.name, source=vol.source,
-                      nonfinite_replaced=vol.nonfinite_replaced)
+                      nonfinite_replaced=vol.nonfinite_replaced, direction=vol.direction, origin=vol.origin,
+                      orientation=vol.orientation)
     except (TypeError, VolumeError) as e:
         raise VolumeError(f"{vol.source}: bad spacing option {spacing!r}: {e}") from e
 

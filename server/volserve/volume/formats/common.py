@@ -70,16 +70,31 @@ def spacing_or_default(spacing: Sequence[float] | None, path: str | Path) -> tup
 
 
 def make_volume(data: np.ndarray, spacing: Sequence[float], path: str | Path,
-                name: str | None = None) -> Volume:
-    """Build a Volume from a (Z, Y, X) array of any numeric dtype, naming the file in errors."""
+                name: str | None = None, *, direction=None, origin=None, orientation: str | None = None) -> Volume:
+    """Build a Volume from a (Z, Y, X) array of any numeric dtype, naming the file in errors.
+
+    ``direction``/``origin`` (LPS, volume/model.py) default to what the file says nothing about:
+    the identity at the origin, unless :data:`~.orientation.KNOWN` knows the file.
+    """
     if data.ndim > 3:
         # Trailing/leading singleton axes (a 4D NIfTI with one frame, NRRD "kinds: scalar") are harmless.
         data = data.reshape([n for n in data.shape if n != 1] or [1])
     if data.ndim != 3:
         raise VolumeError(f"{path}: expected a 3D scalar volume, got an array of shape {tuple(data.shape)}")
     data = to_supported(data, path)
+    kw = {}
+    if direction is None and Path(path).is_file():
+        from .orientation import known_orientation
+        known = known_orientation(path)
+        if known is not None:
+            direction, orientation = known[0], f"known: {known[1]}"
+    if direction is not None:
+        kw["direction"] = direction
+        kw["orientation"] = orientation or "file"
+    if origin is not None:
+        kw["origin"] = origin
     try:
         return Volume(np.ascontiguousarray(data), spacing=tuple(spacing),  # type: ignore[arg-type]
-                      name=name or dataset_name(path), source=str(path))
+                      name=name or dataset_name(path), source=str(path), **kw)
     except VolumeError as e:
         raise VolumeError(f"{path}: {e}") from e

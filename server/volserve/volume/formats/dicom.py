@@ -13,6 +13,7 @@ from ..model import Volume, VolumeError
 from ..paths import contained
 from .common import library_errors, make_volume
 from .dtypes import rescale
+from .orientation import split_affine
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +64,8 @@ def read_dicom_series(directory: str | Path) -> Volume:
     (PixelSpacing[1], PixelSpacing[0], median position step); without
     positions the slice step is SpacingBetweenSlices or SliceThickness.
     Rescale slope/intercept are applied when they are not the identity.
+    With positions, orientation comes from ImageOrientationPatient and the first slice's
+    ImagePositionPatient (LPS, volume/model.py); without, the series has none (identity).
     When the directory holds several series the one with the most slices is
     read (PACS exports often add a localiser) and the choice is logged.
     """
@@ -125,4 +128,17 @@ def read_dicom_series(directory: str | Path) -> Volume:
     ps = first.get("PixelSpacing")
     # PixelSpacing is (row spacing, column spacing) = (Y, X).
     sx, sy = (float(ps[1]), float(ps[0])) if ps is not None and len(ps) == 2 else (1.0, 1.0)
-    return make_volume(data, (sx, sy, abs(dz) or 1.0), directory)
+    spacing = (sx, sy, abs(dz) or 1.0)
+    if all(p is not None for p in positions):
+        # Patient space is LPS already. ImageOrientationPatient is (row direction: the way the
+        # column index i grows, column direction: the way the row index j grows); slices were
+        # sorted along their normal row x column, so k grows along it; the origin is the first
+        # slice's ImagePositionPatient (the centre of its first pixel).
+        iop = np.asarray(first.ImageOrientationPatient, dtype=np.float64)
+        normal = np.cross(iop[:3], iop[3:])
+        m = np.stack([iop[:3], iop[3:], normal / (np.linalg.norm(normal) or 1.0)], axis=1) * np.asarray(spacing)
+        with library_errors(directory, "DICOM orientation"):
+            spacing, direction, origin = split_affine(m, np.asarray(first.ImagePositionPatient, dtype=np.float64),
+                                                      directory, "ImageOrientationPatient")
+        return make_volume(data, spacing, directory, direction=direction, origin=origin, orientation="dicom")
+    return make_volume(data, spacing, directory)

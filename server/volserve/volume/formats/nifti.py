@@ -10,6 +10,7 @@ import numpy as np
 from ..model import Volume, VolumeError
 from .common import library_errors, make_volume, require_file, spacing_or_default
 from .dtypes import rescale
+from .orientation import ras_affine_to_lps, split_affine
 
 
 def read_nifti(path: str | Path) -> Volume:
@@ -18,6 +19,11 @@ def read_nifti(path: str | Path) -> Volume:
     Spacing comes from the header's zooms (pixdim). ``scl_slope``/``scl_inter``
     are applied only when they are not the identity, keeping integer voxels
     integer where possible (see :func:`~.dtypes.rescale`).
+
+    Orientation: the sform when its code is non-zero, else the qform when its code is
+    non-zero (the NIfTI-1 rule, as nibabel's ``get_best_affine``), converted from RAS to
+    LPS; spacing then comes from that affine's column norms. With both codes 0 the file
+    says nothing about orientation (the identity, volume/model.py).
     """
     path = Path(path)
     require_file(path)
@@ -29,6 +35,7 @@ def read_nifti(path: str | Path) -> Volume:
         slope = getattr(proxy, "slope", 1.0)
         inter = getattr(proxy, "inter", 0.0)
         zooms = img.header.get_zooms()
+        affine, source = _affine(img.header)
     if raw.ndim > 3:
         if any(n != 1 for n in raw.shape[3:]):
             raise VolumeError(f"{path}: expected a 3D NIfTI image, got shape {raw.shape} (a time series?)")
@@ -40,4 +47,19 @@ def read_nifti(path: str | Path) -> Volume:
     inter = 0.0 if inter is None or not np.isfinite(inter) else float(inter)
     data = np.ascontiguousarray(raw.transpose(2, 1, 0))
     data = rescale(data, slope, inter, path)
-    return make_volume(data, spacing_or_default(list(zooms[:3]), path), path)
+    if affine is None:
+        return make_volume(data, spacing_or_default(list(zooms[:3]), path), path)
+    m, origin = ras_affine_to_lps(affine)
+    spacing, direction, origin = split_affine(m, origin, path, source)
+    return make_volume(data, spacing, path, direction=direction, origin=origin, orientation=f"nifti-{source}")
+
+
+def _affine(header) -> tuple[np.ndarray | None, str]:
+    """(index → RAS affine, "sform"/"qform") of a NIfTI header, or (None, "") when neither code is set."""
+    sform_code = int(header.get("sform_code", 0)) if "sform_code" in header else 0
+    qform_code = int(header.get("qform_code", 0)) if "qform_code" in header else 0
+    if sform_code > 0:
+        return np.asarray(header.get_sform(), dtype=np.float64), "sform"
+    if qform_code > 0:
+        return np.asarray(header.get_qform(), dtype=np.float64), "qform"
+    return None, ""

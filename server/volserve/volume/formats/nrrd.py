@@ -11,6 +11,7 @@ from ..model import Volume, VolumeError
 from ..paths import side_file
 from .common import library_errors, make_volume, require_file, spacing_or_default
 from .mapped import map_nrrd
+from .orientation import NRRD_SPACES, split_affine
 
 
 # Scalar types NRRD defines ("type:" field of the format spec), in all their spellings;
@@ -26,12 +27,40 @@ _NRRD_TYPES = frozenset({
 })
 
 
-def _spacing(header: dict, path: Path) -> tuple[float, float, float]:
-    """Voxel size along (X, Y, Z) from ``space directions`` (column norms) or ``spacings``.
+def _orientation(header: dict, path: Path) -> dict:
+    """``make_volume`` keywords (spacing, direction, origin, orientation) from ``space``,
+    ``space directions`` and ``space origin``; {} when the header has no space directions.
 
-    Why norms: a Volume is axis-aligned, so an oblique or flipped direction
-    keeps only its length; orientation is not used by any renderer.
+    The directions are the index axes in the header's space (pynrrd gives one row per axis),
+    converted to LPS by the sign flips of :data:`~.orientation.NRRD_SPACES`. A header with
+    directions but no ``space`` names no anatomy: its directions are read as LPS, and an
+    identity there is left to :func:`~.orientation.known_orientation` (make_volume).
     """
+    dirs = header.get("space directions")
+    if dirs is None:
+        return {}
+    rows = [np.asarray(d, dtype=np.float64) for d in dirs]
+    spatial = [r for r in rows if r.ndim and r.shape == (3,) and np.isfinite(r).all()]
+    if len(spatial) != 3:
+        return {}
+    space = str(header.get("space", "")).strip().lower()
+    if space and space not in NRRD_SPACES:
+        raise VolumeError(f"{path}: unsupported NRRD space {header.get('space')!r}")
+    flip = np.asarray(NRRD_SPACES.get(space, (1, 1, 1)), dtype=np.float64)
+    origin = header.get("space origin")
+    o = np.zeros(3) if origin is None else np.asarray(origin, dtype=np.float64).reshape(-1)
+    if o.shape != (3,) or not np.isfinite(o).all():
+        o = np.zeros(3)
+    m = flip[:, None] * np.stack(spatial, axis=1)   # columns = axes i, j, k
+    spacing, direction, o = split_affine(m, flip * o, path, "space directions")
+    if not space and np.allclose(direction, np.eye(3)):
+        return {"spacing": spacing, "origin": o}
+    return {"spacing": spacing, "direction": direction, "origin": o,
+            "orientation": f"nrrd-{space}" if space else "nrrd (no space: read as LPS)"}
+
+
+def _spacing(header: dict, path: Path) -> tuple[float, float, float]:
+    """Voxel size along (X, Y, Z) from ``space directions`` (column norms) or ``spacings``."""
     dirs = header.get("space directions")
     if dirs is not None:
         rows = [np.asarray(d, dtype=np.float64) for d in dirs]
@@ -124,4 +153,8 @@ def read_nrrd(path: str | Path) -> Volume:
         # Drop singleton non-spatial axes; anything else (RGB, vectors) is not a scalar volume.
         if sum(n != 1 for n in data.shape) != 3:
             raise VolumeError(f"{path}: expected a scalar 3D NRRD, got sizes {list(header.get('sizes', []))}")
+    oriented = _orientation(header, path)
+    if oriented:
+        spacing = spacing_or_default(oriented.pop("spacing"), path)
+        return make_volume(data, spacing, path, **oriented)
     return make_volume(data, _spacing(header, path), path)

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..model import Volume, VolumeError
 from .common import library_errors, make_volume, require_file, spacing_or_default
+from .orientation import split_affine
 
 _VTK_TYPES = {
     "Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4", "UInt32": "u4",
@@ -156,6 +157,7 @@ def read_vti(path: str | Path) -> Volume:
         spacing = [float(v) for v in image.get("Spacing", "1 1 1").split()]
     except ValueError as e:
         raise VolumeError(f"{path}: bad Spacing {image.get('Spacing')!r}") from e
+    oriented = _orientation(image, whole, spacing, path)
 
     volume: np.ndarray | None = None
     for piece in image.findall("Piece"):
@@ -203,4 +205,29 @@ def read_vti(path: str | Path) -> Volume:
         volume[lo[2]: lo[2] + pdims[2], lo[1]: lo[1] + pdims[1], lo[0]: lo[0] + pdims[0]] = block
     if volume is None:
         raise VolumeError(f"{path}: no <Piece> in ImageData")
+    if oriented is not None:
+        sp, direction, origin = oriented
+        return make_volume(volume, sp, path, direction=direction, origin=origin, orientation="vti")
     return make_volume(volume, spacing_or_default(spacing, path), path)
+
+
+def _orientation(image: ET.Element, whole: list[int], spacing: list[float], path: Path):
+    """(spacing, direction, origin) in LPS from ``Origin``, ``Direction`` (row-major, VTK 9: its
+    columns are the index axes) and ``Spacing``; None when the file has neither Origin nor
+    Direction, or both are the default (the identity at 0). VTK's world carries no anatomy: it
+    is read as LPS, as ITK writes it. ``Origin`` is the point of index (0, 0, 0), so a
+    WholeExtent starting elsewhere moves the first voxel by direction @ (spacing * start)."""
+    try:
+        origin = np.asarray([float(v) for v in image.get("Origin", "0 0 0").split()], dtype=np.float64)
+        direction = np.asarray([float(v) for v in image.get("Direction", "1 0 0 0 1 0 0 0 1").split()],
+                               dtype=np.float64)
+    except ValueError as e:
+        raise VolumeError(f"{path}: bad Origin or Direction") from e
+    if origin.shape != (3,) or direction.shape != (9,):
+        raise VolumeError(f"{path}: Origin needs 3 numbers and Direction 9")
+    d = direction.reshape(3, 3)
+    start = np.asarray(whole[0::2], dtype=np.float64)
+    if not origin.any() and np.array_equal(d, np.eye(3)) and not start.any():
+        return None
+    sp = np.asarray(spacing_or_default(spacing, path), dtype=np.float64)
+    return split_affine(d * sp, origin + d @ (sp * start), path, "Direction")
