@@ -27,7 +27,8 @@ def load_volume(spec: dict) -> Volume:
     """Open a volume from a gateway spec: {path}, {synthetic: {...}} or {raw: {...}}."""
     if "path" in spec:
         from ..volume.readers import open_volume
-        return open_volume(Path(spec["path"]))
+        from ..volume.specs import open_options
+        return open_volume(Path(spec["path"]), **open_options(spec))
     if "synthetic" in spec:
         from ..volume.synthetic import make_synthetic
         return make_synthetic(spec["synthetic"])
