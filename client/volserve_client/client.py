@@ -23,8 +23,10 @@ import asyncio
 import itertools
 import json
 import logging
+import os
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from pathlib import Path
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from websockets.asyncio.client import ClientConnection, connect as ws_connect
@@ -487,6 +489,55 @@ class AsyncClient:
         r = await self.call("volume.commit", {"upload": up["upload"]})
         return Volume(r["id"], VolumeInfo.from_json(r["info"]))
 
+    async def upload_files(self, paths: "str | os.PathLike | Sequence[str | os.PathLike]", name: str | None = None, *,
+                           raw: dict[str, Any] | None = None, spacing: Sequence[float] | None = None,
+                           progress: "Callable[[str, int, int], None] | None" = None) -> Volume:
+        """Upload volume files for the server to read with its readers (``volume.upload {files}``).
+
+        Args:
+            paths: one file (NRRD, NIfTI, VTI, npy/npz, TIFF stack, raw), a folder (its DICOM
+                or image slices, not recursive), or a list of files.
+            name: the volume's name (default: the file or folder name without extension).
+            raw: ``{dims, dtype, endian?, offset?}`` for a headerless raw file.
+            spacing: overrides the file's voxel spacing.
+            progress: called as ``progress(phase, done, total)``: ``"upload"`` with bytes sent,
+                then ``"loading"`` (0, total) while the server reads the files.
+
+        Cancelling the awaiting task sends ``volume.cancel`` (the upload and its files are dropped,
+        or the server's read is stopped) before the CancelledError propagates.
+        """
+        files = upload_file_list(paths)
+        if not files:
+            raise ValueError(f"no files to upload in {paths!r}")
+        if name is None:
+            first = Path(paths) if isinstance(paths, (str, os.PathLike)) else files[0]
+            name = _stem(first)
+        params: dict[str, Any] = {"name": name[:128] or "upload",
+                                  "files": [{"name": f.name, "bytes": f.stat().st_size} for f in files]}
+        if raw is not None:
+            params["raw"] = dict(raw)
+        if spacing is not None:
+            params["spacing"] = [float(s) for s in spacing]
+        up = await self.call("volume.upload", params)
+        uid, chunk, total = up["upload"], int(up["chunk_bytes"]), int(up["bytes"])
+        try:
+            sent = 0
+            for offset, data in _stream_chunks(files, chunk):
+                await self._ws.send(pack_binary({"type": "upload", "upload": uid, "offset": offset}, data))
+                sent += len(data)
+                if progress is not None:
+                    progress("upload", sent, total)
+            if progress is not None:
+                progress("loading", 0, total)
+            r = await self.call("volume.commit", {"upload": uid})
+        except asyncio.CancelledError:
+            try:
+                await asyncio.shield(self.call("volume.cancel", {"upload": uid}, timeout=10))
+            except (RpcError, asyncio.TimeoutError, ConnectionError):
+                pass  # finished or gone meanwhile: nothing left to stop
+            raise
+        return Volume(r["id"], VolumeInfo.from_json(r["info"]))
+
     async def volume_info(self, volume: Volume | str) -> VolumeInfo:
         return VolumeInfo.from_json(await self.call("volume.info", {"id": _id(volume)}))
 
@@ -627,3 +678,40 @@ class Subscription:
 
 __all__ = ["AsyncClient", "ConnectError", "Datasets", "Hello", "Histogram", "Preset", "Renderer", "Scene",
            "SceneVersion", "Subscription", "TfSample", "Volume", "VolumeInfo"]
+
+
+def upload_file_list(paths: "str | os.PathLike | Sequence[str | os.PathLike]") -> list[Path]:
+    """The files an upload sends: a file, a folder's regular non-hidden files (sorted), or a list."""
+    if isinstance(paths, (str, os.PathLike)):
+        p = Path(paths)
+        if p.is_dir():
+            return sorted(f for f in p.iterdir() if f.is_file() and not f.name.startswith("."))
+        return [p]
+    return [Path(f) for f in paths]
+
+
+def _stem(path: Path) -> str:
+    name = path.name
+    for ext in (".nii.gz", ".nrrd", ".nhdr", ".nii", ".vti", ".npy", ".npz", ".raw", ".tiff", ".tif"):
+        if name.lower().endswith(ext) and len(name) > len(ext):
+            return name[: -len(ext)]
+    return name
+
+
+def _stream_chunks(files: list[Path], chunk: int):
+    """(offset, bytes) of the files' concatenation in ``chunk``-sized pieces, read as they are sent."""
+    offset, buf = 0, bytearray()
+    for f in files:
+        with open(f, "rb") as fh:
+            while True:
+                piece = fh.read(chunk - len(buf))
+                if not piece:
+                    break
+                buf += piece
+                if len(buf) == chunk:
+                    yield offset, bytes(buf)
+                    offset += chunk
+                    buf = bytearray()
+    if buf:
+        yield offset, bytes(buf)
+

@@ -86,6 +86,11 @@ class Client:
                       name: str = "upload") -> Volume:
         return self._run(self._client.upload_volume(array, spacing, name))
 
+    def upload_files(self, paths: Any, name: str | None = None, *, raw: dict | None = None,
+                     spacing: Sequence[float] | None = None, progress: Any = None) -> Volume:
+        """Files the server reads with its readers (see :meth:`AsyncClient.upload_files`)."""
+        return self._run(self._client.upload_files(paths, name, raw=raw, spacing=spacing, progress=progress))
+
     def volume_info(self, volume: Volume | str) -> VolumeInfo:
         return self._run(self._client.volume_info(volume))
 
