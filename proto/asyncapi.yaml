@@ -96,6 +96,48 @@ channels:
         $ref: '#/components/messages/framesUnsubscribeRequest'
       framesUnsubscribeResult:
         $ref: '#/components/messages/framesUnsubscribeResult'
+      jobsSubmitRequest:
+        $ref: '#/components/messages/jobsSubmitRequest'
+      jobsSubmitResult:
+        $ref: '#/components/messages/jobsSubmitResult'
+      jobsGetRequest:
+        $ref: '#/components/messages/jobsGetRequest'
+      jobsGetResult:
+        $ref: '#/components/messages/jobsGetResult'
+      jobsListRequest:
+        $ref: '#/components/messages/jobsListRequest'
+      jobsListResult:
+        $ref: '#/components/messages/jobsListResult'
+      jobsCancelRequest:
+        $ref: '#/components/messages/jobsCancelRequest'
+      jobsCancelResult:
+        $ref: '#/components/messages/jobsCancelResult'
+      jobsDeleteRequest:
+        $ref: '#/components/messages/jobsDeleteRequest'
+      jobsDeleteResult:
+        $ref: '#/components/messages/jobsDeleteResult'
+      jobsResultsRequest:
+        $ref: '#/components/messages/jobsResultsRequest'
+      jobsResultsResult:
+        $ref: '#/components/messages/jobsResultsResult'
+      jobsThumbnailRequest:
+        $ref: '#/components/messages/jobsThumbnailRequest'
+      jobsThumbnailResult:
+        $ref: '#/components/messages/jobsThumbnailResult'
+      jobsSubscribeRequest:
+        $ref: '#/components/messages/jobsSubscribeRequest'
+      jobsSubscribeResult:
+        $ref: '#/components/messages/jobsSubscribeResult'
+      jobsUnsubscribeRequest:
+        $ref: '#/components/messages/jobsUnsubscribeRequest'
+      jobsUnsubscribeResult:
+        $ref: '#/components/messages/jobsUnsubscribeResult'
+      jobProgress:
+        $ref: '#/components/messages/jobProgress'
+      jobFinished:
+        $ref: '#/components/messages/jobFinished'
+      thumbnail:
+        $ref: '#/components/messages/thumbnail'
       error:
         $ref: '#/components/messages/error'
       framesError:
@@ -359,6 +401,132 @@ operations:
       messages:
         - $ref: '#/channels/ws/messages/framesUnsubscribeResult'
         - $ref: '#/channels/ws/messages/error'
+  jobsSubmit:
+    action: receive
+    title: jobs.submit
+    summary: "Queue a TF-search job on a data-directory path or a synthetic volume (durable, server-wide id)."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsSubmitRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsSubmitResult'
+        - $ref: '#/channels/ws/messages/error'
+  jobsGet:
+    action: receive
+    title: jobs.get
+    summary: "A job: params, state, progress, times, error."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsGetRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsGetResult'
+        - $ref: '#/channels/ws/messages/error'
+  jobsList:
+    action: receive
+    title: jobs.list
+    summary: "Every job (optionally in one state), oldest first."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsListRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsListResult'
+        - $ref: '#/channels/ws/messages/error'
+  jobsCancel:
+    action: receive
+    title: jobs.cancel
+    summary: "Cancel a queued or running job (within 1 s; partial results stay)."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsCancelRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsCancelResult'
+        - $ref: '#/channels/ws/messages/error'
+  jobsDelete:
+    action: receive
+    title: jobs.delete
+    summary: "Delete a job that is not running, with its results."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsDeleteRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsDeleteResult'
+        - $ref: '#/channels/ws/messages/error'
+  jobsResults:
+    action: receive
+    title: jobs.results
+    summary: "Ranked results (partial while the job runs)."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsResultsRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsResultsResult'
+        - $ref: '#/channels/ws/messages/error'
+  jobsThumbnail:
+    action: receive
+    title: jobs.thumbnail
+    summary: "A result's thumbnail: a binary PNG message (header type thumbnail) precedes the result."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsThumbnailRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsThumbnailResult'
+        - $ref: '#/channels/ws/messages/error'
+  jobsSubscribe:
+    action: receive
+    title: jobs.subscribe
+    summary: "Watch a job: job.progress and job.finished notifications follow."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsSubscribeRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsSubscribeResult'
+        - $ref: '#/channels/ws/messages/error'
+  jobsUnsubscribe:
+    action: receive
+    title: jobs.unsubscribe
+    summary: "Stop watching a job."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobsUnsubscribeRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/jobsUnsubscribeResult'
+        - $ref: '#/channels/ws/messages/error'
   uploadChunk:
     action: receive
     title: upload chunk
@@ -391,6 +559,30 @@ operations:
       $ref: '#/channels/ws'
     messages:
       - $ref: '#/channels/ws/messages/serverShutdown'
+  jobProgress:
+    action: send
+    title: job.progress
+    summary: Notification to a job's watchers, at least every 2 s while it runs.
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobProgress'
+  jobFinished:
+    action: send
+    title: job.finished
+    summary: Notification to a job's watchers that it ended (finished, failed or cancelled).
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/jobFinished'
+  thumbnail:
+    action: send
+    title: thumbnail
+    summary: Binary PNG of a jobs.thumbnail call (header.request = its id), sent before its result.
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/thumbnail'
 components:
   securitySchemes:
     bearer:
@@ -885,6 +1077,283 @@ components:
               properties:
                 result:
                   $ref: './schemas/frames.json#/$defs/empty_result'
+    jobsSubmitRequest:
+      name: jobs.submit
+      title: jobs.submit request
+      summary: "Queue a TF-search job on a data-directory path or a synthetic volume (durable, server-wide id)."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.submit
+                params:
+                  $ref: './schemas/jobs.json#/$defs/submit_params'
+    jobsSubmitResult:
+      name: jobs.submit result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/submit_result'
+    jobsGetRequest:
+      name: jobs.get
+      title: jobs.get request
+      summary: "A job: params, state, progress, times, error."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.get
+                params:
+                  $ref: './schemas/jobs.json#/$defs/id_params'
+    jobsGetResult:
+      name: jobs.get result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/job'
+    jobsListRequest:
+      name: jobs.list
+      title: jobs.list request
+      summary: "Every job (optionally in one state), oldest first."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.list
+                params:
+                  $ref: './schemas/jobs.json#/$defs/list_params'
+    jobsListResult:
+      name: jobs.list result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/list_result'
+    jobsCancelRequest:
+      name: jobs.cancel
+      title: jobs.cancel request
+      summary: "Cancel a queued or running job (within 1 s; partial results stay)."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.cancel
+                params:
+                  $ref: './schemas/jobs.json#/$defs/id_params'
+    jobsCancelResult:
+      name: jobs.cancel result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/job'
+    jobsDeleteRequest:
+      name: jobs.delete
+      title: jobs.delete request
+      summary: "Delete a job that is not running, with its results."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.delete
+                params:
+                  $ref: './schemas/jobs.json#/$defs/id_params'
+    jobsDeleteResult:
+      name: jobs.delete result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/delete_result'
+    jobsResultsRequest:
+      name: jobs.results
+      title: jobs.results request
+      summary: "Ranked results (partial while the job runs)."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.results
+                params:
+                  $ref: './schemas/jobs.json#/$defs/id_params'
+    jobsResultsResult:
+      name: jobs.results result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/results_result'
+    jobsThumbnailRequest:
+      name: jobs.thumbnail
+      title: jobs.thumbnail request
+      summary: "A result's thumbnail: a binary PNG message (header type thumbnail) precedes the result."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.thumbnail
+                params:
+                  $ref: './schemas/jobs.json#/$defs/thumbnail_params'
+    jobsThumbnailResult:
+      name: jobs.thumbnail result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/thumbnail_result'
+    jobsSubscribeRequest:
+      name: jobs.subscribe
+      title: jobs.subscribe request
+      summary: "Watch a job: job.progress and job.finished notifications follow."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.subscribe
+                params:
+                  $ref: './schemas/jobs.json#/$defs/id_params'
+    jobsSubscribeResult:
+      name: jobs.subscribe result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/subscribe_result'
+    jobsUnsubscribeRequest:
+      name: jobs.unsubscribe
+      title: jobs.unsubscribe request
+      summary: "Stop watching a job."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: jobs.unsubscribe
+                params:
+                  $ref: './schemas/jobs.json#/$defs/id_params'
+    jobsUnsubscribeResult:
+      name: jobs.unsubscribe result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/jobs.json#/$defs/unsubscribe_result'
+    jobProgress:
+      name: job.progress
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/notification'
+            - type: object
+              properties:
+                method:
+                  const: job.progress
+                params:
+                  $ref: './schemas/jobs.json#/$defs/progress_params'
+    jobFinished:
+      name: job.finished
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/notification'
+            - type: object
+              properties:
+                method:
+                  const: job.finished
+                params:
+                  $ref: './schemas/jobs.json#/$defs/finished_params'
+    thumbnail:
+      name: thumbnail
+      contentType: application/octet-stream
+      summary: 4-byte big-endian N, N bytes of JSON header, then the PNG.
+      headers:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          $ref: './schemas/jobs.json#/$defs/thumbnail_header'
     error:
       name: error
       summary: Error response; data.path is the RFC 6901 pointer of the offending field.

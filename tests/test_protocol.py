@@ -189,7 +189,8 @@ def test_every_method_has_resolvable_schemas_and_a_handler():
 
 
 def test_handlers_live_in_the_module_of_their_noun():
-    module_of = {"server": "server", "volume": "volumes", "scene": "scenes", "frames": "frames", "tf": "tf"}
+    module_of = {"server": "server", "volume": "volumes", "scene": "scenes", "frames": "frames", "tf": "tf",
+                 "jobs": "jobs"}
     for name, spec in METHODS.items():
         noun = name.split(".")[0] if "." in name else "scene"
         assert spec.handler.__module__ == f"volserve.net.handlers.{module_of[noun]}", name

@@ -168,7 +168,7 @@ class SqliteJobStore(JobStore):
 
     # -- interface ----------------------------------------------------------------------------------------------
     def submit(self, kind: str, params: dict[str, Any], priority: int = 0) -> Job:
-        job_id = uuid.uuid4().hex
+        job_id = f"j-{uuid.uuid4().hex}"   # unguessable, and recognisable as a job's in logs
         now = self.clock()
         with self._tx() as db:
             seq = db.execute("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs").fetchone()[0]
@@ -239,7 +239,8 @@ class SqliteJobStore(JobStore):
         return None if row is None else json.loads(row[0])
 
     def put_results(self, job_id: str, lease: str, rows: Iterable[ResultRow],
-                    progress: dict[str, Any] | None = None, checkpoint: dict[str, Any] | None = None) -> None:
+                    progress: dict[str, Any] | None = None, checkpoint: dict[str, Any] | None = None,
+                    lease_s: float | None = None) -> None:
         now = self.clock()
         text = None if checkpoint is None else _dumps(checkpoint)
         with self._tx() as db:
@@ -249,6 +250,9 @@ class SqliteJobStore(JobStore):
                 self._save_checkpoint(db, job_id, text, now)
             if progress is not None:
                 db.execute("UPDATE jobs SET progress = ?, updated = ? WHERE id = ?", (_dumps(progress), now, job_id))
+            if lease_s is not None:
+                db.execute("UPDATE jobs SET lease_expires_at = ?, updated = ? WHERE id = ?",
+                           (now + lease_s, now, job_id))
 
     def finish(self, job_id: str, lease: str, rows: Iterable[ResultRow] | None = None,
                progress: dict[str, Any] | None = None) -> Job:

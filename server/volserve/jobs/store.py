@@ -137,11 +137,13 @@ class JobStore(ABC):
 
     @abstractmethod
     def put_results(self, job_id: str, lease: str, rows: Iterable[ResultRow],
-                    progress: dict[str, Any] | None = None, checkpoint: dict[str, Any] | None = None) -> None:
+                    progress: dict[str, Any] | None = None, checkpoint: dict[str, Any] | None = None,
+                    lease_s: float | None = None) -> None:
         """Replace the job's (partial) results while it runs. Raises LeaseLost.
 
         A ``checkpoint`` given here commits in the same transaction, so a job resumed after a crash
-        never restarts from a state older than the results it had reported.
+        never restarts from a state older than the results it had reported; ``lease_s`` extends the
+        lease in it too (a report is also a heartbeat: one commit, one fsync).
         """
 
     @abstractmethod

@@ -143,6 +143,8 @@ class MethodTable(Mapping[str, MethodSpec]):
 NOTIFICATIONS: dict[str, str] = {
     "frames.error": "frames.json#/$defs/error_notification_params",
     "server.shutdown": "server.json#/$defs/shutdown_params",
+    "job.progress": "jobs.json#/$defs/progress_params",
+    "job.finished": "jobs.json#/$defs/finished_params",
 }
 
 ITEMSIZE = {"u1": 1, "u2": 2, "i2": 2, "f4": 4}

@@ -114,6 +114,9 @@ class Services:
     check_results: bool = False
     #: server-wide notifications (topics that outlive a connection)
     bus: Bus = field(default_factory=Bus)
+    #: the job service (volserve.jobs.service.JobService); None: net/handlers/jobs.py opens a queue-only
+    #: one in state_dir on first use (protocol tests, servers without job workers)
+    jobs: Any = None
     dispatcher: Dispatcher | None = None
     _background: set[asyncio.Task] = field(default_factory=set)
 

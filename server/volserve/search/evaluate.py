@@ -151,6 +151,15 @@ class CandidateEvaluator:
         gray, _ = gray8(self.images(u, size)[:1])
         return gray[0]
 
+    def thumbnail_image(self, u: np.ndarray, size: int = 96) -> tuple[np.ndarray, bytes]:
+        """The first view at ``size``²: its 8-bit gray image (grouping) and a PNG of it over black (gallery)."""
+        from ..render.encode import encode_frame
+        img = self.images(u, size)[0]
+        gray, _ = gray8(img[None])
+        over_black = img.copy()
+        over_black[..., 3] = 1.0          # premultiplied colour over black is the colour itself
+        return gray[0], encode_frame(over_black, "png")
+
 
 # -- measurement: evaluations per second -----------------------------------------------------------------------
 

@@ -21,10 +21,13 @@ OPACITY_SAMPLES = 256
 
 
 def result_rows(run: SearchRun, domain: tuple[float, float], colormap: str = "grayscale",
-                thumbnails: Sequence[np.ndarray] | None = None) -> list[dict[str, Any]]:
+                thumbnails: Sequence[np.ndarray] | None = None,
+                color: Sequence[float] | None = None) -> list[dict[str, Any]]:
     """The run's results as JSON rows; ``thumbnails`` (8-bit gray, one per result in rank order) add groups.
 
     Without thumbnails (partial results while the search runs) every row has ``group`` None.
+    ``color`` (straight RGB) gives single-colour TFs instead: the basis opacity as 256 control points in
+    that colour (a basis TF is coloured by a colormap; a single colour has to be points).
     """
     results = run.results()
     if thumbnails is not None and len(thumbnails) != len(results):
@@ -35,7 +38,11 @@ def result_rows(run: SearchRun, domain: tuple[float, float], colormap: str = "gr
     values = np.linspace(lo, hi, OPACITY_SAMPLES)
     rows = []
     for r, g, s in zip(results, group, sim):
-        tf_json = run.space.tf_json(np.array(r["unit"]), colormap=colormap, domain=(lo, hi))
+        if color is None:
+            tf_json = run.space.tf_json(np.array(r["unit"]), colormap=colormap, domain=(lo, hi))
+        else:
+            from .evaluate import opacity_tf_json
+            tf_json = opacity_tf_json(run.space, np.array(r["unit"]), (lo, hi), tuple(float(c) for c in color))
         alpha = TransferFunction.from_json(tf_json).evaluate(values)[:, 3]
         rows.append({"rank": r["rank"], "score": r["score"], "params": r["params"], "group": g, "similarity": s,
                      "tf": tf_json, "opacity": {"domain": [lo, hi], "values": [float(a) for a in alpha]}})

@@ -168,8 +168,12 @@ class SearchRun:
     def finished(self) -> bool:
         return self.phase == "finished"
 
-    def step(self) -> Progress:
-        """Evaluate at most ``config.chunk`` points; finish a round when its batch is complete."""
+    def step(self, limit: int | None = None) -> Progress:
+        """Evaluate at most ``config.chunk`` points (and at most ``limit``); finish a round when its batch is complete.
+
+        ``limit`` lets a caller keep steps short (a job worker checks for cancellation and reports
+        progress between steps); like ``chunk`` it changes nothing in the results.
+        """
         if self.finished:
             return self.progress()
         cfg = self.config
@@ -180,7 +184,7 @@ class SearchRun:
             if self.finished:
                 return self.progress()
         start = len(self.scores)
-        n = min(cfg.chunk, len(self.pending) - start)
+        n = min(cfg.chunk if limit is None else max(1, min(cfg.chunk, int(limit))), len(self.pending) - start)
         if cfg.max_evaluations is not None:
             n = min(n, cfg.max_evaluations - self.evaluations)
         if n > 0:

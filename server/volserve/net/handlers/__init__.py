@@ -22,6 +22,6 @@ METHODS = MethodTable()
 method = METHODS.method
 
 # Importing the modules registers their handlers (each exactly once: a second import is a no-op).
-from . import server, volumes, scenes, frames, tf  # noqa: E402,F401,I001 - table order = proto/README.md order
+from . import server, volumes, scenes, frames, tf, jobs  # noqa: E402,F401,I001 - table order = proto/README.md order
 
 __all__ = ["METHODS", "method"]
