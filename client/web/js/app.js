@@ -22,6 +22,7 @@ import { LightsPanel } from './lights.js';
 import { RenderControls, CameraControls } from './controls.js';
 import { DatasetPicker, PresetPicker, datasetKey, datasetName, presetFits, showVolumeInfo } from './datasets.js';
 import { ScreenshotPanel } from './screenshot.js';
+import { UploadPanel } from './upload.js';
 import { foldableSections } from './panels.js';
 
 const STREAM_MAX_SIDE = 1024; // cap on the streamed frame size (device pixels): bandwidth and server time
@@ -94,6 +95,12 @@ class App {
       name: () => datasetName(this.dataset),
       onInfo: (text) => this.messages.show(text, 'info'),
       onError: (e, context) => (context ? this._error(e, context) : this.messages.show(String(e), 'error')),
+    });
+    this.upload = new UploadPanel({
+      slot: $('upload-slot'), stage: document.querySelector('.stage'), rpc: () => this.connection.rpc,
+      onOpened: (opened, name) => this._openDataset({ upload: { name } }, { opened }),
+      onError: (e, context) => this._error(e, context),
+      onInfo: (text) => this.messages.show(text, 'info'),
     });
     this.connection = new Connection({
       onOpen: (rpc, hello) => this._opened(rpc, hello),
@@ -168,7 +175,14 @@ class App {
     const [list, presets] = await Promise.all([rpc.call('volume.list', {}), rpc.call('tf.presets', {})]);
     this.datasets.fill(list, this.dataset);
     this.presetPicker.fill(presets.presets || [], this.presetName);
-    const target = this.dataset || (this.restore && this.restore.dataset) || this.datasets.first();
+    let target = this.dataset || (this.restore && this.restore.dataset) || this.datasets.first();
+    if (target && target.upload && this.dataset === target) {
+      // Uploaded volumes die with their connection (proto/README.md): say so, show something that exists.
+      this.messages.show(`The uploaded volume ${target.upload.name} went away with the connection; upload it again.`, 'warn');
+      target = this.datasets.first();
+      this.dataset = null;
+      if (!target) return;
+    }
     if (!target) {
       this._busy('');
       this.messages.show('The server has no datasets and no synthetic kinds to show.', 'warn');
@@ -185,6 +199,7 @@ class App {
     this.tfEditor.setCapabilities(caps);
     this.lights.setCapabilities(caps);
     this.screenshot.setLimits(caps);
+    this.upload.setCapabilities(caps);
     this.viewer.maxSide = Math.min(STREAM_MAX_SIDE, caps.limit('max_image_side'));
     this.viewer.maxPixels = caps.limit('max_image_pixels');
     if (!this.render) this.renderControls.show(caps.defaultRender());
@@ -192,7 +207,7 @@ class App {
 
   // -- datasets and scenes ----------------------------------------------------------
   /** Open a dataset and (re)create the scene and the frame subscription for it. */
-  async _openDataset(ds, { keepView = false } = {}) {
+  async _openDataset(ds, { keepView = false, opened = null } = {}) {
     if (!this.connection.rpc) return;
     this.scheduler.reset();
     await this.frames.stop();
@@ -202,7 +217,13 @@ class App {
     try {
       let info;
       try {
-        info = await this.session.openVolume(ds);
+        const loading = this.upload.trackLoad(datasetName(ds), this.datasets.bytesOf(ds),
+          () => this.session.cancelOpen());
+        try {
+          info = await this.session.openVolume(ds, opened);
+        } finally {
+          loading();
+        }
       } catch (e) {
         const fallback = this.datasets.first();
         if (!this.restore || !(e instanceof RpcError) || !fallback || datasetKey(fallback) === datasetKey(ds)) throw e;
@@ -246,7 +267,8 @@ class App {
       this.messages.dismiss('connection');
     } catch (e) {
       if (opening === this.openings) {
-        this._error(e, `Could not open ${datasetName(ds)}`);
+        if (e instanceof RpcError && e.code === -32008) this.messages.show(`Opening ${datasetName(ds)} was cancelled.`, 'info');
+        else this._error(e, `Could not open ${datasetName(ds)}`);
         this._busy('');
       }
     } finally {

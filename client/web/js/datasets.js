@@ -10,6 +10,7 @@ export function datasetKey(ds) {
   if (!ds) return '';
   if (ds.path) return `file:${ds.path}`;
   if (ds.synthetic) return `synthetic:${ds.synthetic.kind}`;
+  if (ds.upload) return `upload:${ds.upload.name}`;
   return '';
 }
 
@@ -66,8 +67,17 @@ export class DatasetPicker {
 
   select(ds) {
     const key = datasetKey(ds);
-    if (![...this.sel.options].some((o) => o.value === key)) this.sel.add(new Option(datasetName(ds), key));
+    for (const o of [...this.sel.options]) if (o.value.startsWith('upload:') && o.value !== key) o.remove();
+    if (![...this.sel.options].some((o) => o.value === key)) {
+      this.sel.add(new Option(ds.upload ? `${ds.upload.name} (uploaded, only on this page)` : datasetName(ds), key));
+    }
     this.sel.value = key;
+  }
+
+  /** Size in bytes of a listed file (volume.list), or undefined. */
+  bytesOf(ds) {
+    const f = ds && ds.path ? this.files.find((d) => d.path === ds.path) : null;
+    return f ? f.bytes : undefined;
   }
 
   set busy(on) { this.sel.disabled = on || !this.sel.options.length; }

@@ -310,6 +310,15 @@ export class RpcClient {
 
   get connected() { return this.ws !== null && this.ws.readyState === WebSocket.OPEN; }
 
+  /** Bytes handed to the socket and not yet sent (an upload waits on it instead of queueing all its chunks). */
+  get bufferedAmount() { return this.ws ? this.ws.bufferedAmount : 0; }
+
+  /** Send a binary message (an upload chunk): header object and payload bytes. */
+  sendBinary(header, payload) {
+    if (!this.connected) throw new RpcError({ code: -1, message: 'not connected to the server' }, 'upload');
+    this.ws.send(encodeBinaryFrame(header, payload));
+  }
+
   close() {
     const ws = this.ws;
     this.ws = null;
@@ -321,11 +330,13 @@ export class RpcClient {
    * Call a method.
    * @param {string} method
    * @param {object} params
-   * @param {{timeoutMs?: number, frame?: boolean}} opts frame: resolve with {result, frame}
+   * @param {{timeoutMs?: number, frame?: boolean, onId?: (id: number) => void}} opts frame: resolve with
+   *   {result, frame}; onId gets the request id (volume.cancel {request} names a pending call by it)
    */
-  call(method, params = {}, { timeoutMs = this.timeoutMs, frame = false } = {}) {
+  call(method, params = {}, { timeoutMs = this.timeoutMs, frame = false, onId = null } = {}) {
     if (!this.connected) return Promise.reject(new RpcError({ code: -1, message: 'not connected to the server' }, method));
     const id = this.nextId++;
+    if (onId) onId(id);
     const text = encodeRequest(id, method, params);
     return new Promise((resolve, reject) => {
       const entry = { resolve, reject, method, wantFrame: frame, frame: null, timer: null };

@@ -22,6 +22,7 @@ export class SceneSession {
     this.version = 0; // newest scene version an answer reported
     this.versions = null;
     this.generation = 0; // bumped when the scene goes away: answers for the old one are ignored
+    this.openRequest = null; // id of the volume.open in flight (volume.cancel names it)
   }
 
   attach(rpc) {
@@ -56,12 +57,23 @@ export class SceneSession {
    * Open a dataset ({path} or {synthetic}) and read its description (value range, histogram).
    * Returns the volume info, or null when a newer open overtook this one.
    */
-  async openVolume(dataset) {
+  async openVolume(dataset, uploaded = null) {
     const rpc = this.rpc;
+    if (dataset.upload && !uploaded) {
+      throw new RpcError({ code: -32001, message: `${dataset.upload.name} was uploaded by another page or an earlier connection `
+        + 'and belongs to it; upload the file again' }, 'volume.open');
+    }
     await this.close();
     const gen = this.generation;
-    const opened = await rpc.call('volume.open', dataset.path ? { path: dataset.path } : { synthetic: dataset.synthetic },
-      { timeoutMs: OPEN_TIMEOUT_MS });
+    let opened = uploaded;
+    if (!opened) {
+      const params = dataset.path ? { path: dataset.path } : { synthetic: dataset.synthetic };
+      try {
+        opened = await rpc.call('volume.open', params, { timeoutMs: OPEN_TIMEOUT_MS, onId: (id) => { this.openRequest = id; } });
+      } finally {
+        this.openRequest = null;
+      }
+    }
     if (gen !== this.generation) return null;
     this.volumeId = opened.id;
     let info = opened.info || {};
@@ -74,6 +86,13 @@ export class SceneSession {
     if (gen !== this.generation) return null;
     this.info = info;
     return info;
+  }
+
+  /** Stop the volume.open in flight (volume.cancel {request}); it then fails with −32008. */
+  async cancelOpen() {
+    if (this.rpc && this.openRequest !== null && this.openRequest !== undefined) {
+      await this.rpc.call('volume.cancel', { request: this.openRequest });
+    }
   }
 
   /** scene.create on the open volume with `parts` ({camera, tf, lights, render, preset}); returns the normalised scene. */
