@@ -1,11 +1,14 @@
-// GPU ray casting (thesis 2.4) compositing by exponential extinction (Eq. 2.28), alpha blending (Eq. 2.26), MIP/MinIP/average.
+// GPU ray casting (thesis 2.4) compositing by exponential extinction (Eq. 2.28), opacity-corrected or first-order alpha blending (Eqs. 2.25-2.26), MIP/MinIP/average.
 #version 430 core
-// @defines: COMPOSITING_EXTINCTION COMPOSITING_ALPHA COMPOSITING_MIP COMPOSITING_MINIP COMPOSITING_AVERAGE SHADING GRADIENT_PRECOMPUTED SKIP_EMPTY N_CLIP_PLANES FLOOR
+// @defines: COMPOSITING_EXTINCTION COMPOSITING_ALPHA_CORRECTED COMPOSITING_ALPHA_FIRST_ORDER COMPOSITING_MIP COMPOSITING_MINIP COMPOSITING_AVERAGE SHADING GRADIENT_PRECOMPUTED SKIP_EMPTY N_CLIP_PLANES FLOOR
 //
 // Contract (render/renderers/raycast.py sets these): the volume texture holds s in [0,1] (or raw floats);
-// LUT coordinate = s * u_lut_scale + u_lut_offset; the LUT stores (r, g, b, tau*D0), i.e. the
-// extinction over one reference step D0 derived from the TF opacity, tau = -ln(1 - alpha)/D0.
+// lut() (include/lut.glsl) gives (r, g, b, tau*D0), the extinction over one reference step D0
+// derived from the TF opacity, tau = -ln(1 - alpha)/D0.
 // World space is the volume's physical space centred on the volume; tc = p * u_inv_extent + 0.5.
+// Samples sit at segment midpoints (second order in the step; jittered rays jitter around
+// them), and positions are marched from the box entry point, so a far camera (u_eye far from
+// the box) costs no float32 precision in the sample positions.
 
 #ifndef N_CLIP_PLANES
 #define N_CLIP_PLANES 0
@@ -15,9 +18,6 @@ in vec2 v_ndc;
 out vec4 frag;
 
 uniform sampler3D u_volume;
-uniform sampler2D u_lut;        // n x 1
-uniform float u_lut_scale;
-uniform float u_lut_offset;
 uniform vec3 u_inv_extent;      // 1 / (dims * spacing)
 uniform vec3 u_box_lo;          // entry box (volume box intersected with the crop box), world
 uniform vec3 u_box_hi;
@@ -25,11 +25,12 @@ uniform float u_step;           // sample distance, world units
 uniform float u_inv_ref_step;   // 1 / D0 (D0 = one voxel of the smallest spacing)
 uniform float u_ert;            // early ray termination: stop when transmittance < u_ert
 uniform uint u_seed;
-uniform float u_jitter;         // 1: jittered ray start, 0: sample at segment starts
+uniform float u_jitter;         // 1: jittered samples, 0: samples at segment midpoints
 uniform vec4 u_background;      // premultiplied
 uniform int u_max_steps;
 
 #include "include/rays.glsl"
+#include "include/lut.glsl"
 #ifdef SHADING
 #include "include/shading.glsl"
 #endif
@@ -41,8 +42,6 @@ uniform vec3 u_spacing;
 uniform float u_brick;          // voxels per brick edge
 uniform ivec3 u_brick_dims;
 #endif
-
-vec4 lut(float s) { return texture(u_lut, vec2(s * u_lut_scale + u_lut_offset, 0.5)); }
 
 #ifdef SKIP_EMPTY
 // The part of [t.x, t.y] that crosses bricks the TF does not make transparent: a 3D DDA
@@ -82,7 +81,7 @@ void main() {
     primary_ray(o, d);
     vec3 invd = safe_inverse(d);
     vec2 t = box_interval(o, invd, u_box_lo, u_box_hi);
-    t.x = max(t.x, 0.0);  // camera inside the volume: start at the eye
+    t.x = max(t.x, u_t_eye);  // camera inside the volume: start at the eye
 #if N_CLIP_PLANES > 0
     t = clip_interval(o, d, t);
 #endif
@@ -90,26 +89,29 @@ void main() {
 
     uvec2 px = uvec2(gl_FragCoord.xy);
     uint row = uint(u_size.y) - 1u - px.y;  // row 0 at the top, as in the reference
-    float j = u_jitter * float(pcg_hash(px.x + row * uint(u_size.x) + pcg_hash(u_seed))) * (1.0 / 4294967296.0);
+    float h = float(pcg_hash(px.x + row * uint(u_size.x) + pcg_hash(u_seed))) * (1.0 / 4294967296.0);
+    float j = 0.5 + u_jitter * (h - 0.5);   // sample position inside its segment
+    vec3 p0 = o + t.x * d;                  // box entry: samples are p0 + s d, s from 0 to L
+    float L = t.y - t.x;
 
 #if defined(FLOOR)
     // Cost floor: the same loop doing only the texture fetches.
     float acc = 0.0;
     for (int k = 0; k < u_max_steps; ++k) {
-        float seg0 = t.x + float(k) * u_step;
-        if (seg0 >= t.y) break;
-        float ts = min(t.x + (float(k) + j) * u_step, t.y);
-        acc += texture(u_volume, (o + ts * d) * u_inv_extent + 0.5).r;
+        float seg0 = float(k) * u_step;
+        if (seg0 >= L) break;
+        float ts = seg0 + j * (min(seg0 + u_step, L) - seg0);
+        acc += texture(u_volume, (p0 + ts * d) * u_inv_extent + 0.5).r;
     }
     frag = vec4(acc * 1e-30);
 #elif defined(COMPOSITING_MIP) || defined(COMPOSITING_MINIP) || defined(COMPOSITING_AVERAGE)
     float vmax = -1e30, vmin = 1e30, vsum = 0.0, lsum = 0.0;
     for (int k = 0; k < u_max_steps; ++k) {
-        float seg0 = t.x + float(k) * u_step;
-        if (seg0 >= t.y) break;
-        float seg1 = min(seg0 + u_step, t.y);
-        float ts = min(t.x + (float(k) + j) * u_step, t.y);
-        float s = texture(u_volume, (o + ts * d) * u_inv_extent + 0.5).r;
+        float seg0 = float(k) * u_step;
+        if (seg0 >= L) break;
+        float seg1 = min(seg0 + u_step, L);
+        float ts = seg0 + j * (seg1 - seg0);
+        float s = texture(u_volume, (p0 + ts * d) * u_inv_extent + 0.5).r;
         vmax = max(vmax, s); vmin = min(vmin, s);
         vsum += s * (seg1 - seg0); lsum += seg1 - seg0;
     }
@@ -131,24 +133,23 @@ void main() {
     float depth = 0.0;    // optical depth: the order-independent sum of Eq. 2.28
 #endif
     int k = 0;
-    float t_last = t.y;
+    float s_last = L;
 #ifdef SKIP_EMPTY
     vec2 occ = occupied_interval(o, d, invd, t);
     if (occ.x > occ.y) { frag = u_background; return; }   // only transparent bricks on this ray
     // Start one sample early and stop one segment late: occ comes from brick faces whose
     // t differs from the box's by rounding, and an extra sample in an empty brick adds 0.
     k = max(0, int(floor((occ.x - t.x) / u_step - j)) - 1);  // same sample grid as the full ray
-    t_last = occ.y;
+    s_last = occ.y - t.x;
 #endif
     for (int it = 0; it < u_max_steps; ++it) {
-        float seg0 = t.x + float(k) * u_step;
-        if (seg0 >= t.y || T < u_ert) break;
-        float ts = min(t.x + (float(k) + j) * u_step, t.y);
-        if (seg0 > t_last) break;
-        vec3 p = o + ts * d;
-        vec3 tc = p * u_inv_extent + 0.5;
-        float seg1 = min(seg0 + u_step, t.y);
+        float seg0 = float(k) * u_step;
+        if (seg0 >= L || T < u_ert) break;
+        if (seg0 > s_last) break;
+        float seg1 = min(seg0 + u_step, L);
         float len = seg1 - seg0;
+        vec3 p = p0 + (seg0 + j * len) * d;
+        vec3 tc = p * u_inv_extent + 0.5;
         vec4 c = lut(texture(u_volume, tc).r);
         float tau_len = c.a * u_inv_ref_step * len;      // tau(t_i) * dt
         if (tau_len > 0.0) {
@@ -156,11 +157,17 @@ void main() {
 #ifdef SHADING
             rgb = shade(rgb, p, tc, d);
 #endif
-#ifdef COMPOSITING_EXTINCTION
+#if defined(COMPOSITING_EXTINCTION)
             // Segment of constant tau and C: emission (1 - e^{-tau dt}) C, seen through e^{-depth}.
             color += T * (1.0 - exp(-tau_len)) * rgb;
             depth += tau_len;
             T = exp(-depth);
+#elif defined(COMPOSITING_ALPHA_CORRECTED)
+            // Opacity corrected for the step, alpha = 1 - (1 - alpha_0)^(dt/D0) = 1 - e^{-tau dt}
+            // (what VTK composites): the same integral as extinction, by the over operator.
+            float a = 1.0 - exp(-tau_len);
+            color += T * a * rgb;
+            T *= 1.0 - a;
 #else
             // First-order Taylor, alpha_i = tau_i dt (Eq. 2.25), front-to-back over operator.
             float a = min(tau_len, 1.0);

@@ -1,6 +1,6 @@
-// 3D texture slicing (thesis 1.2): one post-classified sample per view-aligned slice, blended front to back, extinction (Eq. 2.28) or alpha (Eq. 2.26).
+// 3D texture slicing (thesis 1.2): one post-classified sample per view-aligned slice, blended front to back, extinction (Eq. 2.28) or corrected/first-order alpha (Eqs. 2.25-2.26).
 #version 430 core
-// @defines: COMPOSITING_EXTINCTION COMPOSITING_ALPHA SHADING GRADIENT_PRECOMPUTED SKIP_EMPTY N_CLIP_PLANES
+// @defines: COMPOSITING_EXTINCTION COMPOSITING_ALPHA_CORRECTED COMPOSITING_ALPHA_FIRST_ORDER SHADING GRADIENT_PRECOMPUTED SKIP_EMPTY N_CLIP_PLANES
 //
 // Contract (render/renderers/slicing.py): volume texture, LUT (r, g, b, tau*D0) and box as
 // in raycast.frag. Slice k lies at depth z_k = u_slice0 + k * u_slice_spacing along u_fwd
@@ -9,8 +9,9 @@
 // obliquely, so off-axis segments are longer), clipped to the ray's interval in the
 // cropped box and the clip planes. The blend stage composites "under" into the float
 // target, so the fragment is premultiplied (a C, a) with a = 1 - exp(-tau len) (extinction:
-// the product of the transmittances is exp of the summed depth, Eq. 2.28) or
-// a = min(tau len, 1) (Eq. 2.25/2.26). The sample sits at the clipped segment's midpoint:
+// the product of the transmittances is exp of the summed depth, Eq. 2.28; opacity-corrected
+// alpha, 1 - (1 - alpha_0)^(len/D0), is the same number) or a = min(tau len, 1) (first order,
+// Eq. 2.25/2.26). The sample sits at the clipped segment's midpoint:
 // on the slice for whole segments, inside the box for the partial ones at its faces.
 
 #ifndef N_CLIP_PLANES
@@ -21,9 +22,6 @@ flat in int v_slice;
 out vec4 frag;
 
 uniform sampler3D u_volume;
-uniform sampler2D u_lut;        // n x 1
-uniform float u_lut_scale;
-uniform float u_lut_offset;
 uniform vec3 u_inv_extent;      // 1 / (dims * spacing)
 uniform vec3 u_box_lo;          // volume box intersected with the crop box, world
 uniform vec3 u_box_hi;
@@ -32,6 +30,7 @@ uniform float u_slice0;         // depth of slice 0 along u_fwd
 uniform float u_slice_spacing;  // world units
 
 #include "include/rays.glsl"
+#include "include/lut.glsl"
 #ifdef SHADING
 #include "include/shading.glsl"
 #endif
@@ -51,13 +50,11 @@ bool in_empty_brick(vec3 p) {
 }
 #endif
 
-vec4 lut(float s) { return texture(u_lut, vec2(s * u_lut_scale + u_lut_offset, 0.5)); }
-
 void main() {
     vec3 o, d;
     primary_ray(o, d);
     vec2 t = box_interval(o, safe_inverse(d), u_box_lo, u_box_hi);
-    t.x = max(t.x, 0.0);  // camera inside the volume: start at the eye, as the ray caster does
+    t.x = max(t.x, u_t_eye);  // camera inside the volume: start at the eye, as the ray caster does
 #if N_CLIP_PLANES > 0
     t = clip_interval(o, d, t);
 #endif
@@ -81,7 +78,7 @@ void main() {
 #ifdef SHADING
     rgb = shade(rgb, p, tc, d);
 #endif
-#ifdef COMPOSITING_EXTINCTION
+#if defined(COMPOSITING_EXTINCTION) || defined(COMPOSITING_ALPHA_CORRECTED)
     float a = 1.0 - exp(-tau_len);
 #else
     float a = min(tau_len, 1.0);

@@ -15,7 +15,7 @@ KEYS = {"renderer", "dataset", "width", "height", "step", "compositing", "ms_med
 
 
 def _args(**kw) -> argparse.Namespace:
-    base = dict(json=True, dataset=["synthetic:marschner_lobb"], sizes="32", steps="1", compositing="extinction,alpha",
+    base = dict(json=True, dataset=["synthetic:marschner_lobb"], sizes="32", steps="1", compositing="extinction,alpha_first_order",
                 repeat=1, ref_pixels=128, no_vtk=True)
     return argparse.Namespace(**{**base, **kw})
 
@@ -28,7 +28,12 @@ def test_bench_render_json_lines(capsys):
     for r in rows:
         assert KEYS <= set(r)
     ours = {r["compositing"]: r for r in rows if r["renderer"] == "volserve"}
-    assert ours["extinction"]["rmse"] < ours["alpha"]["rmse"] < 0.1
+    assert ours["extinction"]["rmse"] < ours["alpha_first_order"]["rmse"] < 0.1
+    # every measured row names its converged ground truth and its covered-pixel error
+    for r in rows:
+        if r["renderer"] == "volserve":
+            assert {"rmse_covered", "gt_step", "gt_change", "lut_entries", "lut_error"} <= set(r)
+            assert r["rmse_covered"] >= r["rmse"] and r["gt_step"] <= 0.125
     assert "| dataset |" in render_table(rows)
 
 

@@ -87,7 +87,7 @@ def test_scene_json_round_trip_and_bad_update_is_atomic():
     import pytest
     from volserve.render.scene import SceneError
     sc = Scene.from_json({"camera": {"position": [1, 2, 3], "projection": "orthographic", "height": 2.5},
-                          "tf": {"preset": "ct-bone"}, "render": {"compositing": "alpha", "clip_planes": [[1, 0, 0, 0]]}})
+                          "tf": {"preset": "ct-bone"}, "render": {"compositing": "alpha_first_order", "clip_planes": [[1, 0, 0, 0]]}})
     again = Scene.from_json(sc.to_json())
     assert again.to_json() == sc.to_json()
     before = sc.to_json()

@@ -41,7 +41,7 @@ def scene(vol, tf, projection="perspective", **render) -> Scene:
     return Scene.from_json({"tf": tf, "render": render}, default_camera=cam(vol, projection))
 
 
-@pytest.mark.parametrize("compositing", ["extinction", "alpha", "mip", "minip", "average"])
+@pytest.mark.parametrize("compositing", ["extinction", "alpha_corrected", "alpha_first_order", "mip", "minip", "average"])
 @pytest.mark.parametrize("projection", ["perspective", "orthographic"])
 def test_gl_matches_reference_same_samples(renderer, compositing, projection):
     """Same step and jitter: GL float32 vs float64 differ only by rounding and filtering."""
@@ -77,13 +77,13 @@ def test_extinction_converges_to_ground_truth(renderer):
     tf = ramp_tf(0.0, 1.0, a=0.2)
     errs = {}
     gt = render_reference(scene(vol, tf, step=0.5), vol, W, H, step=1 / 16, jitter="midpoint")
-    for comp in ("extinction", "alpha"):
+    for comp in ("extinction", "alpha_first_order"):
         for step in (2.0, 1.0, 0.5):
             img = renderer.render(scene(vol, tf, compositing=comp, step=step, jitter=False), vol, W, H)
             errs[comp, step] = error_metrics(img, gt)["rmse"]
     assert errs["extinction", 0.5] < errs["extinction", 1.0] < errs["extinction", 2.0]
     assert errs["extinction", 0.5] < 5e-3
-    assert errs["extinction", 2.0] < errs["alpha", 2.0]
+    assert errs["extinction", 2.0] < errs["alpha_first_order", 2.0]
 
 
 def _homogeneous(n=33, spacing=(1.0, 1.0, 1.0)) -> Volume:
@@ -153,7 +153,7 @@ def test_homogeneous_sphere_closed_form(renderer):
 def test_alpha_to_one_stays_finite(renderer):
     vol = ball()
     tf = {"points": [{"x": 0.0, "rgba": [1, 1, 1, 1.0]}, {"x": 1.0, "rgba": [1, 0, 0, 1.0]}], "domain": [0, 1]}
-    for comp in ("extinction", "alpha"):
+    for comp in ("extinction", "alpha_corrected", "alpha_first_order"):
         sc = scene(vol, tf, compositing=comp, step=0.05)
         img = renderer.render(sc, vol, W, H)
         assert np.isfinite(img).all()

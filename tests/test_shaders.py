@@ -37,12 +37,12 @@ def test_all_raycast_variants_compile(renderer):
     ctx = renderer.ctx
     vert = source("fullscreen.vert")
     n = 0
-    for comp in ("EXTINCTION", "ALPHA", "MIP", "MINIP", "AVERAGE"):
+    for comp in ("EXTINCTION", "ALPHA_CORRECTED", "ALPHA_FIRST_ORDER", "MIP", "MINIP", "AVERAGE"):
         extras = [{}] if comp in ("MIP", "MINIP", "AVERAGE") else [
             dict(x) for x in itertools.chain.from_iterable(
                 itertools.combinations([("SHADING", True), ("SKIP_EMPTY", True)], r) for r in range(3))]
         extras += [{"SHADING": True, "GRADIENT_PRECOMPUTED": True, "N_LIGHTS": 3},
-                   {"SHADING": True, "N_LIGHTS": 1}] if comp in ("EXTINCTION", "ALPHA") else []
+                   {"SHADING": True, "N_LIGHTS": 1}] if comp in ("EXTINCTION", "ALPHA_CORRECTED", "ALPHA_FIRST_ORDER") else []
         for extra in extras:
             for planes in (0, 3):
                 defs = {f"COMPOSITING_{comp}": True, **extra}
@@ -58,7 +58,7 @@ def test_all_slicing_variants_compile(renderer):
     ctx = renderer.ctx
     vert = source("slicing.vert")
     n = 0
-    for comp in ("EXTINCTION", "ALPHA"):
+    for comp in ("EXTINCTION", "ALPHA_CORRECTED", "ALPHA_FIRST_ORDER"):
         for extra in ({}, {"SKIP_EMPTY": True}, {"SHADING": True, "N_LIGHTS": 2},
                       {"SHADING": True, "GRADIENT_PRECOMPUTED": True, "SKIP_EMPTY": True, "N_LIGHTS": 0}):
             for planes in (0, 2):
@@ -66,5 +66,5 @@ def test_all_slicing_variants_compile(renderer):
                 ctx.program(vertex_shader=vert, fragment_shader=source("slicing.frag", defs)).release()
                 n += 1
     ctx.program(vertex_shader=source("fullscreen.vert"), fragment_shader=source("background.frag")).release()
-    assert n == 16
+    assert n == 24
     assert "Eq. 2.28" in (SHADER_DIR / "slicing.frag").read_text().splitlines()[0]

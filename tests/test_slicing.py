@@ -97,9 +97,9 @@ def test_alpha_compositing_converges_and_extinction_is_closer(renderer):
     cam = framing_camera(vol.extent)
     gt = render_reference(_scene(tf, cam), vol, W, H, step=1 / 16, jitter="midpoint")
     errs = {(c, s): error_metrics(renderer.render(_scene(tf, cam, compositing=c, step=s), vol, W, H), gt)["rmse"]
-            for c in ("extinction", "alpha") for s in (2.0, 1.0, 0.5)}
-    assert errs["alpha", 0.5] < errs["alpha", 1.0] < errs["alpha", 2.0]
-    assert errs["extinction", 2.0] < errs["alpha", 2.0]
+            for c in ("extinction", "alpha_first_order") for s in (2.0, 1.0, 0.5)}
+    assert errs["alpha_first_order", 0.5] < errs["alpha_first_order", 1.0] < errs["alpha_first_order", 2.0]
+    assert errs["extinction", 2.0] < errs["alpha_first_order", 2.0]
     assert errs["extinction", 0.5] < 5e-3
 
 

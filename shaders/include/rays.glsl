@@ -1,6 +1,8 @@
 // Primary rays, ray/box slabs and clip planes, identical to render/camera.py and render/reference.py.
 
-uniform vec3 u_eye;        // camera position (world)
+uniform vec3 u_eye;        // ray origin (world): the camera, or for orthographic views its projection
+                           // onto the plane through the volume's centre (render/renderers/common.py: camera)
+uniform float u_t_eye;     // ray parameter of the camera itself (0, or <= 0 for a moved orthographic origin)
 uniform vec3 u_fwd;        // unit view direction
 uniform vec3 u_right;      // right, scaled by tan(fov/2)*aspect (perspective) or half width (ortho)
 uniform vec3 u_upv;        // up, scaled by tan(fov/2) or half height

@@ -45,5 +45,6 @@ def main(args) -> int:
                     emit({"renderer": f"volserve-{name}", "dataset": vol.name, "dims": list(vol.dims), "width": size,
                           "height": size, "step": step, "compositing": "extinction",
                           "ms_median": statistics.median(times[name]), "ref_pixels": len(pix),
+                          "gt_step": GROUND_TRUTH_STEP,
                           **error_metrics(img[pix[:, 1], pix[:, 0]], gt)}, args)
     return 0

@@ -21,9 +21,13 @@ def available() -> bool:
         return False
 
 
-def render_vtk(data: np.ndarray, spacing: tuple, rgba: np.ndarray, domain: tuple, camera: dict,
+def render_vtk(data: np.ndarray, spacing: tuple, rgba: np.ndarray, xs: np.ndarray, camera: dict,
                width: int, height: int, step: float, repeat: int) -> tuple[list[float], np.ndarray, str]:
-    """Returns (ms per frame incl. read-back, premultiplied RGBA float image row 0 at top, GL renderer)."""
+    """Returns (ms per frame incl. read-back, premultiplied RGBA float image row 0 at top, GL renderer).
+
+    ``xs``/``rgba``: the TF as points (data value, straight RGBA per unit distance D0); VTK
+    tabulates them into its own tables, whose resolution is then part of VTK's error.
+    """
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import vtkmodules.vtkRenderingOpenGL2  # noqa: F401
     import vtkmodules.vtkRenderingVolumeOpenGL2  # noqa: F401
@@ -43,9 +47,7 @@ def render_vtk(data: np.ndarray, spacing: tuple, rgba: np.ndarray, domain: tuple
     img.GetPointData().SetScalars(arr)
 
     color, opacity = vtkColorTransferFunction(), vtkPiecewiseFunction()
-    lo, hi = domain
-    xs = np.linspace(lo, hi, len(rgba))
-    for x, (r, g, b, a) in zip(xs, rgba):
+    for x, (r, g, b, a) in zip(np.asarray(xs, dtype=np.float64), rgba):
         color.AddRGBPoint(float(x), float(r), float(g), float(b))
         opacity.AddPoint(float(x), float(a))
     prop = vtkVolumeProperty()

@@ -34,7 +34,7 @@ class VolumeTexture(Node):
 
 @dataclass(frozen=True)
 class TfTable(Node):
-    """The TF sampled over its domain as (r, g, b, tau·D0), float64 (render/transfer.py).
+    """The TF sampled as (r, g, b, alpha per reference step), sized by the data type (render/transfer.py).
 
     Depends on the volume too: an unset TF domain follows the volume's value range.
     """
@@ -51,7 +51,7 @@ class TfTable(Node):
 
 @dataclass(frozen=True)
 class TfLut(Node):
-    """The TF table as an n x 1 float RGBA texture the shaders filter linearly."""
+    """The TF table as float RGBA rows (overlapping by one entry) the shaders filter linearly (include/lut.glsl)."""
 
     tf: int
     volume: int
@@ -63,7 +63,7 @@ class TfLut(Node):
     def build(self, ctx: BuildContext, table: Any) -> Any:
         import moderngl
         data = table.texture_data
-        tex = ctx.gl.texture((data.shape[0], 1), 4, data.tobytes(), dtype="f4")
+        tex = ctx.gl.texture((data.shape[1], data.shape[0]), 4, data.tobytes(), dtype="f4")
         tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
         tex.repeat_x = tex.repeat_y = False
         return tex

@@ -8,9 +8,14 @@ from typing import Literal
 
 from .renderers import RENDERERS as _TABLE
 
-Compositing = Literal["extinction", "alpha", "mip", "minip", "average"]
+Compositing = Literal["extinction", "alpha_corrected", "alpha_first_order", "mip", "minip", "average"]
 #: Every compositing form some renderer supports; each renderer's own list is in its table entry.
-COMPOSITING: tuple[str, ...] = ("extinction", "alpha", "mip", "minip", "average")
+#: ``extinction`` is thesis Eq. 2.28; ``alpha_corrected`` blends alpha = 1 - (1 - alpha_0)^(dt/D0),
+#: the same integral by the over operator (VTK's form); ``alpha_first_order`` is Eq. 2.25-2.26,
+#: alpha = tau dt without correction (the thesis's baseline: over-estimates opacity at steps > D0).
+COMPOSITING: tuple[str, ...] = ("extinction", "alpha_corrected", "alpha_first_order", "mip", "minip", "average")
+#: Former names, refused with a message naming the new one.
+_RENAMED = {"alpha": "alpha_first_order"}
 #: Renderer names, from the table (render/renderers/__init__.py), the one place they live.
 RENDERERS: tuple[str, ...] = tuple(_TABLE)
 GRADIENTS: tuple[str, ...] = ("auto", "on_the_fly", "precomputed")
@@ -62,6 +67,9 @@ class RenderOptions:
 
     def __post_init__(self) -> None:
         _check(self.renderer in RENDERERS, f"render.renderer must be one of {RENDERERS}", "/renderer")
+        if self.compositing in _RENAMED:
+            raise OptionsError(f"render.compositing {self.compositing!r} is now {_RENAMED[self.compositing]!r} "
+                               f"(first-order alpha = tau dt; 'alpha_corrected' is opacity-corrected)", "/compositing")
         _check(self.compositing in COMPOSITING, f"render.compositing must be one of {COMPOSITING}", "/compositing")
         supported = _TABLE[self.renderer].compositing
         _check(self.compositing in supported,

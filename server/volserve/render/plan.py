@@ -54,7 +54,7 @@ class VolumeMeta:
     @property
     def value_mapping(self) -> tuple[float, float]:
         """(A, B) with data value = A * texel + B (render/volume_texture.py)."""
-        return dtype_mapping(self.dtype)
+        return dtype_mapping(self.dtype, self.value_range)
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,13 @@
 """Float64 reference integrator: the ground truth for every error figure.
 
-Same camera rays, same TF table, exact trilinear reconstruction in double precision, same
-compositing forms as ``raycast.frag`` — vectorised over batches of rays. With the scene's
-own step and jitter it reproduces the GL loop sample for sample (an implementation check);
-with a fine step and midpoint samples it converges to the continuous volume rendering
-integral (thesis Eq. 2.19) and is the ground truth for speed-against-error tables.
+Same camera rays as the shaders, the TF evaluated exactly at every sample (never the
+renderers' table: render/transfer.py's ``exact_classification``), exact trilinear
+reconstruction in double precision, the compositing forms of ``raycast.frag`` — vectorised
+over batches of rays. With the scene's own step and jitter it places samples where the GL
+loop does (segment midpoints, or jittered around them), so GL and reference differ by
+rounding, filtering and the table's stated error; with a fine step it converges (second
+order) to the continuous volume rendering integral (thesis Eq. 2.19), and
+:func:`converged_reference` halves the step until it has, for the error being measured.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from ..volume import Volume
 from .geometry import box_bounds
 from .lighting import WorldLight, world_lights
 from .scene import Scene
-from .transfer import SampledTf, reference_step, tf_table
+from .transfer import exact_classification, reference_step
 
 #: Samples per batch: bounds memory at ~ 8 arrays x 8 bytes x this.
 _BATCH_SAMPLES = 2_000_000
@@ -67,16 +70,14 @@ def trilinear(data: np.ndarray, xi: np.ndarray) -> np.ndarray:
     return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
 
 
-def _lut(table: SampledTf, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Linear interpolation in the TF table (as the GL LUT texture filters), clamped at the ends."""
-    lo, hi = table.domain
-    n = table.tau.shape[0]
-    u = np.clip((values - lo) / (hi - lo) * (n - 1), 0.0, n - 1.0)
-    i0 = np.minimum(np.floor(u).astype(np.intp), n - 2)
-    f = u - i0
-    rgb = table.rgba[i0, :3] * (1 - f[..., None]) + table.rgba[i0 + 1, :3] * f[..., None]
-    tau = table.tau[i0] * (1 - f) + table.tau[i0 + 1] * f
-    return rgb, tau
+class ExactTf:
+    """The scene's TF evaluated exactly at sample values: (straight rgb, tau·D0)."""
+
+    def __init__(self, tf, value_range) -> None:
+        self.tf, self.value_range = tf, value_range
+
+    def __call__(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return exact_classification(self.tf, self.value_range, values)
 
 
 def ray_intervals(scene: Scene, volume: Volume, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -107,8 +108,8 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
 
     Args:
         step: sample distance in voxels (default: the scene's step).
-        jitter: "scene" uses the scene's seeded offsets (sample-for-sample with GL),
-            "midpoint" samples segment midpoints (use with a fine step for ground truth).
+        jitter: "scene" places samples as GL does (midpoints, or the scene's seeded jitter
+            around them), "midpoint" always at segment midpoints (ground truth).
         compositing: override the scene's compositing form.
     """
     whole = pixels is None
@@ -116,15 +117,13 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
         pixels = all_pixels(width, height)
     opts = scene.render
     comp = compositing or opts.compositing
-    table = tf_table(scene.tf, volume)
+    table = ExactTf(scene.tf, volume.value_range)
     d0 = reference_step(volume)
     dt = (step if step is not None else opts.step) * d0
-    if jitter == "midpoint":
-        j_all = np.full(len(pixels), 0.5)
-    elif opts.jitter:
-        j_all = jitter_offsets(pixels, width, opts.seed)
+    if jitter == "scene" and opts.jitter:
+        j_all = jitter_offsets(pixels, width, opts.seed)   # around the midpoint: 0.5 + (h - 0.5)
     else:
-        j_all = np.zeros(len(pixels))
+        j_all = np.full(len(pixels), 0.5)
     data = volume.data.astype(np.float64)
     spacing = np.array(volume.spacing)
     half_n = (np.array(volume.dims, dtype=np.float64) - 1) / 2
@@ -163,7 +162,7 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
     valid = seg0 < t1[:, None]
     seg1 = np.minimum(seg0 + dt, t1[:, None])
     length = np.where(valid, seg1 - seg0, 0.0)
-    ts = np.minimum(t0[:, None] + (k + j[:, None]) * dt, t1[:, None])
+    ts = seg0 + j[:, None] * length      # midpoints (j = 0.5), partial last segment included
     p = o[:, None, :] + ts[..., None] * d[:, None, :]
     xi = p / spacing + half_n
     v = trilinear(data, xi)
@@ -175,12 +174,12 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
             val = np.where(valid, v, np.inf).min(axis=1)
         else:
             val = (v * length).sum(axis=1) / np.maximum(length.sum(axis=1), 1e-300)
-        rgb, tau = _lut(table, val)
+        rgb, tau = table(val)
         a = 1.0 - np.exp(-tau)
         res[:, :3] = rgb * a[:, None]
         res[:, 3] = a
         return res
-    rgb, tau = _lut(table, v)
+    rgb, tau = table(v)
     if opts.shading:
         rgb = _shade(data, xi, p, rgb, d, opts, spacing, volume, lights)
     tau_len = np.where(valid, tau * length / d0, 0.0)
@@ -189,8 +188,9 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
         w = np.exp(-depth_before) * -np.expm1(-tau_len)
         res[:, :3] = (w[..., None] * rgb).sum(axis=1)
         res[:, 3] = -np.expm1(-tau_len.sum(axis=1))
-    elif comp == "alpha":
-        a = np.minimum(tau_len, 1.0)
+    elif comp in ("alpha_first_order", "alpha_corrected"):
+        # first order: alpha = tau dt (Eq. 2.25); corrected: 1 - (1 - alpha_0)^(dt/D0) = 1 - e^{-tau dt}
+        a = np.minimum(tau_len, 1.0) if comp == "alpha_first_order" else -np.expm1(-tau_len)
         trans = np.cumprod(1.0 - a, axis=1)
         before = np.concatenate([np.ones((len(o), 1)), trans[:, :-1]], axis=1)
         res[:, :3] = ((before * a)[..., None] * rgb).sum(axis=1)
@@ -236,10 +236,52 @@ def _shade(data, xi, p, rgb, d, opts, spacing, volume, lights: tuple[WorldLight,
     return np.where((length < 1e-8)[..., None], rgb, shaded)
 
 
+#: A pixel is covered where either image's alpha exceeds this (issue 9: RMSE over content).
+COVERED_ALPHA = 1e-3
+
+
 def error_metrics(image: np.ndarray, reference: np.ndarray) -> dict:
-    """RMSE, max abs error and PSNR (peak 1) on premultiplied RGBA."""
-    diff = np.asarray(image, dtype=np.float64) - np.asarray(reference, dtype=np.float64)
-    mse = float(np.mean(diff ** 2))
-    rmse = mse ** 0.5
-    return {"rmse": rmse, "max_abs": float(np.abs(diff).max()) if diff.size else 0.0,
+    """RMSE, max abs error and PSNR (peak 1) on premultiplied RGBA, over the whole image and
+    over covered pixels (either alpha > :data:`COVERED_ALPHA`); rank and compare on ``rmse_covered``.
+
+    ``image``/``reference`` are (..., 4): whole images or (N, 4) sampled pixels.
+    """
+    img = np.asarray(image, dtype=np.float64)
+    ref = np.asarray(reference, dtype=np.float64)
+    diff = img - ref
+    mse = float(np.mean(diff ** 2)) if diff.size else 0.0
+    covered = (img[..., 3] > COVERED_ALPHA) | (ref[..., 3] > COVERED_ALPHA)
+    n_cov = int(covered.sum())
+    mse_cov = float(np.mean(diff[covered] ** 2)) if n_cov else 0.0
+    return {"rmse": mse ** 0.5, "rmse_covered": mse_cov ** 0.5,
+            "max_abs": float(np.abs(diff).max()) if diff.size else 0.0,
+            "covered": n_cov / max(1, covered.size),
             "psnr": float("inf") if mse == 0 else float(10 * np.log10(1.0 / mse))}
+
+
+def converged_reference(scene: Scene, volume: Volume, width: int, height: int, *, measured: float | None = None,
+                        images: list[np.ndarray] | None = None, pixels: np.ndarray | None = None,
+                        start: float = 0.25, finest: float = 1 / 64,
+                        compositing: str | None = None) -> tuple[np.ndarray, dict]:
+    """Ground truth for this scene: the midpoint reference at steps start, start/2, ... until
+    one halving changes the image (covered RMSE) by less than a tenth of the error being
+    measured: ``measured``, or the smallest covered RMSE of ``images`` against the newest
+    truth (re-taken after each halving). Stops at ``finest`` (then ``converged`` is False).
+
+    Returns (image, {"gt_step", "gt_change", "converged"}); the image is the finer of the last pair.
+    """
+    if measured is None and not images:
+        raise ValueError("converged_reference needs the error it is for: measured= or images=")
+
+    def ref(step):
+        return render_reference(scene, volume, width, height, step=step, jitter="midpoint", pixels=pixels,
+                                compositing=compositing)
+    prev, step = ref(start), start
+    while True:
+        step /= 2
+        cur = ref(step)
+        change = error_metrics(prev, cur)["rmse_covered"]
+        target = measured if measured is not None else min(error_metrics(i, cur)["rmse_covered"] for i in images)
+        if change < 0.1 * target or step <= finest:
+            return cur, {"gt_step": step, "gt_change": change, "converged": bool(change < 0.1 * target)}
+        prev = cur

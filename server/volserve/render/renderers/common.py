@@ -17,7 +17,7 @@ from ..geometry import box_bounds
 from ..lighting import world_lights
 from ..nodes import BRICK, EmptySpaceMap, GradientField, Node, TfLut, VolumeTexture
 from ..plan import GRADIENT_AUTO_MAX_VOXELS, VolumeMeta
-from ..transfer import LUT_SIZE, reference_step, tf_domain
+from ..transfer import reference_step, table_layout
 
 if TYPE_CHECKING:
     from ..options import RenderOptions
@@ -33,11 +33,24 @@ class Feature:
     uniforms: dict[str, Any] = field(default_factory=dict)
 
 
-def camera(scene: "Scene", width: int, height: int, f: Feature) -> None:
-    """Primary rays of rays.glsl, matching :meth:`Camera.rays` pixel for pixel."""
+def camera(scene: "Scene", width: int, height: int, f: Feature) -> tuple[np.ndarray, float]:
+    """Primary rays of rays.glsl, matching :meth:`Camera.rays` pixel for pixel.
+
+    Returns the ray origin the shaders use and the camera's ray parameter on it. An
+    orthographic camera's origin moves along the view direction (in float64, here) onto the
+    plane through the volume's centre: its rays are the same lines, and a telephoto camera
+    1e7 away no longer leaves float32 sample positions with a precision of one unit.
+    """
     eye, fwd, rs, us = scene.camera.basis(width / height)
+    ortho = scene.camera.projection == "orthographic"
+    t_eye = 0.0
+    if ortho:
+        shift = float(np.dot(-np.asarray(eye, dtype=np.float64), fwd))   # the volume is centred on 0
+        eye = np.asarray(eye, dtype=np.float64) + shift * np.asarray(fwd)
+        t_eye = -shift
     f.uniforms.update({"u_eye": tuple(eye), "u_fwd": tuple(fwd), "u_right": tuple(rs), "u_upv": tuple(us),
-                       "u_ortho": int(scene.camera.projection == "orthographic"), "u_size": (width, height)})
+                       "u_ortho": int(ortho), "u_size": (width, height), "u_t_eye": t_eye})
+    return np.asarray(eye, dtype=np.float64), t_eye
 
 
 def box(volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> tuple[np.ndarray, np.ndarray]:
@@ -47,15 +60,20 @@ def box(volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> tuple[np.ndarr
 
 
 def classification(scene: "Scene", volume: VolumeMeta, f: Feature) -> None:
-    """Post-classification: texel → data value → LUT coordinate → (r, g, b, tau·D0)."""
+    """Post-classification: texel → data value → table entry → (r, g, b, tau·D0) (include/lut.glsl).
+
+    The table's size and span come from the TF and the data type (render/transfer.py).
+    """
     tf_v = scene.versions["tf"]
     f.resources.update({"u_volume": VolumeTexture(volume.version), "u_lut": TfLut(tf_v, volume.version)})
     a, b = volume.value_mapping
-    lo, hi = tf_domain(scene.tf, volume.value_range)
-    # Texel centres: entry i of n sits at (i + 0.5)/n, the data value lo + i (hi - lo)/(n - 1).
-    k = (LUT_SIZE - 1) / (LUT_SIZE * (hi - lo))
+    layout = table_layout(scene.tf, volume.value_range, volume.dtype)
+    lo, hi = layout.domain
     dims = np.array(volume.dims, dtype=np.float64)
-    f.uniforms.update({"u_lut_scale": a * k, "u_lut_offset": (b - lo) * k + 0.5 / LUT_SIZE,
+    # Entry u = (s - s_lo) * scale with s_lo the texel value of entry 0.
+    f.uniforms.update({"u_lut_lo": (lo - b) / a, "u_lut_scale": a * (layout.entries - 1) / (hi - lo),
+                       "u_lut_last": float(layout.entries - 1),
+                       "u_lut_size": (float(layout.width), float(layout.rows)),
                        "u_inv_extent": tuple(1.0 / (dims * np.array(volume.spacing))),
                        "u_inv_ref_step": 1.0 / reference_step(volume)})
 

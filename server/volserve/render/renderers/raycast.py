@@ -15,12 +15,12 @@ from . import common
 if TYPE_CHECKING:
     from ..scene import Scene
 
-DESCRIPTION = "GPU ray casting: one ray per pixel, jittered samples, early termination, empty-space skipping"
-COMPOSITING = ("extinction", "alpha", "mip", "minip", "average")
+DESCRIPTION = "GPU ray casting: one ray per pixel, midpoint (or jittered) samples, early termination, empty-space skipping"
+COMPOSITING = ("extinction", "alpha_corrected", "alpha_first_order", "mip", "minip", "average")
 
 #: Compositing forms for which a brick with zero opacity contributes nothing; MIP, MinIP
 #: and average look at every value, so skipping would change their result.
-_SKIPPABLE = ("extinction", "alpha")
+_SKIPPABLE = ("extinction", "alpha_corrected", "alpha_first_order")
 
 
 def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:

@@ -27,14 +27,14 @@ if TYPE_CHECKING:
     from ..scene import Scene
 
 DESCRIPTION = "3D texture slicing: view-aligned proxy polygons, post-classified, composited front to back by blending"
-COMPOSITING = ("extinction", "alpha")
+COMPOSITING = ("extinction", "alpha_corrected", "alpha_first_order")
 
 
 def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
     opts = scene.render.for_quality(request.interactive)
     width, height = frame_size(scene, request)
     f = common.Feature()
-    common.camera(scene, width, height, f)
+    eye, t_eye = common.camera(scene, width, height, f)
     lo, hi = common.box(volume, opts, f)
     common.classification(scene, volume, f)
     f.defines[f"COMPOSITING_{opts.compositing.upper()}"] = True
@@ -45,9 +45,9 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
     common.clip_planes(opts, f)
 
     spacing = opts.step * reference_step(volume)
-    eye, fwd, rs, us = scene.camera.basis(width / height)
-    depth = (box_corners(lo, hi) - eye) @ fwd
-    near, far = max(float(depth.min()), 0.0), float(depth.max())
+    _, fwd, rs, us = scene.camera.basis(width / height)
+    depth = (box_corners(lo, hi) - eye) @ fwd   # from the rays' origin (moved for orthographic views)
+    near, far = max(float(depth.min()), t_eye), float(depth.max())
     n = int(math.ceil((far - near) / spacing)) if far > near else 0
     # Slice k stands for the depths [near + k s, near + (k+1) s]; a ray's part of that range
     # lies within s / (2 cos) of its point on the slice, cos = dot(ray, view) >= c_min over
