@@ -140,3 +140,88 @@ def framing_camera(extent: np.ndarray, projection: Projection = "perspective", f
     dist = radius / math.sin(math.radians(fov) * 0.5) * 1.05
     return Camera(position=tuple(d * dist), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0),
                   projection=projection, fov=fov, height=2.1 * radius)
+
+
+# -- patient-space views (issue 11 item 4) ----------------------------------------------------------
+
+#: World space is LPS (volume/model.py) centred on the volume. Each standard view: where the camera
+#: sits as seen from the target, and the camera's up. Axial views have anterior up; the inferior
+#: view is the radiological one (the patient's left on the right of the image).
+STANDARD_VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "anterior": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+    "posterior": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    "left": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "right": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "superior": ((0.0, 0.0, 1.0), (0.0, -1.0, 0.0)),
+    "inferior": ((0.0, 0.0, -1.0), (0.0, -1.0, 0.0)),
+}
+#: A new scene's view: from the front, 30° towards the patient's left and 20° from above.
+DEFAULT_VIEW = (math.sin(math.radians(30)) * math.cos(math.radians(20)),
+                -math.cos(math.radians(30)) * math.cos(math.radians(20)), math.sin(math.radians(20)))
+#: The volume's box fills this part of the smaller view dimension.
+FILL = 0.8
+
+
+def box_world_corners(extent, direction=None) -> np.ndarray:
+    """The eight corners (8, 3) of the box spanned by the voxel centres, in world space."""
+    half = 0.5 * np.asarray(extent, dtype=np.float64)
+    bits = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1
+    corners = np.where(bits == 1, half[None, :], -half[None, :])
+    rot = np.eye(3) if direction is None else np.asarray(direction, dtype=np.float64)
+    return corners @ rot.T
+
+
+def view_camera(extent, direction=None, view: str | tuple = "default", projection: Projection = "perspective",
+                fov: float = 30.0, fill: float = FILL, up=None) -> Camera:
+    """A camera on the volume's centre from a standard view (or a world direction), placed so the
+    box's projection spans ``fill`` of the view's height and width (for a square view; wider
+    or taller views show it at ``fill`` of their smaller side).
+
+    Args:
+        extent: the box size along the voxel axes; direction: the volume's LPS direction rows.
+        view: a key of :data:`STANDARD_VIEWS`, "default" (:data:`DEFAULT_VIEW`) or a direction
+            from the target to the camera; up: the camera's up for a direction (default superior,
+            or anterior when the direction is nearly vertical).
+    """
+    if isinstance(view, str):
+        if view == "default":
+            where, up0 = DEFAULT_VIEW, (0.0, 0.0, 1.0)
+        elif view in STANDARD_VIEWS:
+            where, up0 = STANDARD_VIEWS[view]
+        else:
+            raise CameraError(f"unknown view {view!r}; expected default or one of {sorted(STANDARD_VIEWS)}", "/view")
+    else:
+        where, up0 = view, (0.0, 0.0, 1.0)
+    w = np.asarray(where, dtype=np.float64)
+    w /= np.linalg.norm(w)
+    u = np.asarray(up if up is not None else up0, dtype=np.float64)
+    if up is None and abs(float(w @ u)) > 0.99:
+        u = np.array([0.0, -1.0, 0.0])
+    right = np.cross(-w, u)
+    right /= np.linalg.norm(right)
+    u = np.cross(right, -w)
+    c = box_world_corners(extent, direction)
+    x, y, z = c @ right, c @ u, c @ w          # z: towards the camera
+    half = np.maximum(np.abs(x), np.abs(y))
+    if projection == "orthographic":
+        height = 2.0 * max(float(half.max()), 1e-9) / fill
+        dist = float(z.max()) + max(float(np.linalg.norm(extent)), 1e-9)
+        return Camera(position=tuple(w * dist), target=(0.0, 0.0, 0.0), up=tuple(u), projection=projection,
+                      fov=fov, height=height)
+    # Perspective: the span (max - min) of the projected corners, per screen axis, shrinks as the
+    # camera backs off; bisect for the distance where the larger span is 2 tan(fov/2) fill.
+    t = math.tan(math.radians(fov) * 0.5)
+
+    def span(d: float) -> float:
+        return max(float(np.ptp(x / (d - z))), float(np.ptp(y / (d - z))))
+
+    near = float(z.max()) + 1e-9 * max(float(np.linalg.norm(extent)), 1.0)
+    lo, hi = near, near + float((half / (t * fill)).max()) + 1.0
+    while span(hi) > 2 * t * fill:
+        hi = near + 2 * (hi - near)
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if span(mid) > 2 * t * fill else (lo, mid)
+    dist = hi
+    return Camera(position=tuple(w * dist), target=(0.0, 0.0, 0.0), up=tuple(u), projection=projection, fov=fov,
+                  height=2.0 * dist * math.tan(math.radians(fov) * 0.5))

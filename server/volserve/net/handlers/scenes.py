@@ -16,7 +16,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from ...render.camera import framing_camera
+from ...render.camera import view_camera
 from ...render.scene import PARTS, Scene, SceneError, TooManyLights
 from ..errors import InvalidParams, LimitExceeded
 from ..protocol import current_request
@@ -60,7 +60,9 @@ async def scene_create(session: Session, params: dict) -> dict:
     if "tf" not in parts and "preset" not in parts and vol.loaded.default_tf is not None:
         parts["tf"] = copy.deepcopy(vol.loaded.default_tf)  # the volume's first TF (histogram heuristic)
     with scene_errors():
-        scene = Scene.from_json(parts, default_camera=framing_camera(np.asarray(vol.loaded.extent)),
+        # The default view: from the front (patient space, LPS), the box filling 80% of the view.
+        direction = (vol.loaded.info.get("orientation") or {}).get("direction")
+        scene = Scene.from_json(parts, default_camera=view_camera(np.asarray(vol.loaded.extent), direction),
                                 max_lights=session.limits.max_lights)
     held = HeldScene(new_id("s"), vol.id, scene)
     session.scenes[held.id] = held
