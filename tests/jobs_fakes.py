@@ -59,3 +59,16 @@ def synthetic_evaluator(job, volume_spec: dict) -> SyntheticEvaluator:
     if "path" in volume_spec and not os.path.exists(volume_spec["path"]):
         raise FileNotFoundError(f"dataset {volume_spec['path']!r} is gone")
     return SyntheticEvaluator(float(os.environ.get("VOLSERVE_FAKE_EVAL_S", "0")), job.basis)
+
+
+def finished_job(service, evaluations: int = 300) -> str:
+    """A finished job with results and thumbnails in ``service``'s store (the vectors' ``$job``), run in-process."""
+    from volserve.jobs.runner import run_search_job
+    from volserve.jobs.spec import SearchJob
+    store = service.store
+    params = SearchJob.from_json({"kind": "tf_search", "synthetic": {"kind": "sphere", "size": 16},
+                                  "budget": {"evaluations": evaluations}}).to_json()
+    job = store.submit("tf_search", params)
+    claimed = store.claim("vectors", 10.0)
+    run_search_job(store, claimed, ".", lambda j, v: SyntheticEvaluator(0.0, j.basis))
+    return job.id

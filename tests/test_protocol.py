@@ -35,7 +35,8 @@ from volserve.net.protocol import (Dispatcher, MethodSpec, MethodTable, Request,
                                    validate_params)
 
 VECTORS = ROOT / "proto" / "vectors"
-DUMMY_STATE = {"scene": "s-dummy", "volume": "v-dummy", "subscription": "f-dummy", "upload": "u-dummy"}
+DUMMY_STATE = {"scene": "s-dummy", "volume": "v-dummy", "subscription": "f-dummy", "upload": "u-dummy",
+               "job": "j-dummy"}
 
 
 def load_vectors(kind: str) -> list[tuple[str, dict]]:
@@ -135,8 +136,10 @@ async def _session_run(vector: dict, data_dir: Path, state_dir: Path) -> tuple[d
         sub = await session.request("frames.subscribe", {"scene": scene["id"], "width": 8, "height": 8,
                                                          "format": "raw"})
         up = await session.request("volume.upload", {"name": "partial", "dims": [512, 512, 8], "dtype": "u1"})
+        from jobs_fakes import finished_job
+        from volserve.net.handlers.jobs import service as job_service
         state = {"volume": vol["id"], "scene": scene["id"], "subscription": sub["subscription"],
-                 "upload": up["upload"]}
+                 "upload": up["upload"], "job": finished_job(job_service(session))}
         await asyncio.sleep(0.01)  # let the subscription's first frame go out before we count
         out.clear()
         await session.handle_text(substitute(vector["message"], state))
@@ -171,9 +174,10 @@ def test_session_valid_vectors(name, vector, data_dir, tmp_path):
     assert set(expect["result_keys"]) <= set(reply["result"]), f"{name}: {reply['result']}"
     frames = [h for h in binaries if h.get("request") == reply["id"]]
     assert len(frames) == expect.get("binary_frames", 0), f"{name}: {binaries}"
-    frame_schema = schemas.validator("binary.json#/$defs/frame")
+    header_schema = {"frame": schemas.validator("binary.json#/$defs/frame"),
+                     "thumbnail": schemas.validator("jobs.json#/$defs/thumbnail_header")}
     for h in frames:
-        frame_schema.validate(h)
+        header_schema[h["type"]].validate(h)
         assert h["width"] == reply["result"]["width"] and h["height"] == reply["result"]["height"]
 
 

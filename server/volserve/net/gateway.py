@@ -46,6 +46,8 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request as HttpRequest, Response
 
+from ..jobs.config import JobsConfig
+from ..jobs.service import JobService
 from ..render.worker import DEFAULT_ENGINE, RenderWorker, WorkerError
 from ..volume.paths import PathError, resolve_inside
 from .bus import SERVER_TOPIC
@@ -103,6 +105,10 @@ class ServerConfig:
     #: PEM certificate chain and key: serve https:// and wss:// (stdlib ssl); both or neither
     certfile: Path | None = None
     keyfile: Path | None = None
+    #: job workers and leases (the config file's [jobs] table, deploy/CONFIG.md)
+    jobs: JobsConfig = field(default_factory=JobsConfig)
+    #: job worker engine arguments (tests: {"evaluator": "module:function"} instead of the GL search)
+    job_engine_kwargs: dict = field(default_factory=dict)
 
 
 def _origin_key(scheme: str, host: str, port: int | None) -> tuple[str, str, int] | None:
@@ -218,6 +224,9 @@ class Gateway:
                                  state_dir=Path(config.state_dir).resolve(), backend=self.worker,
                                  scheduler=self.scheduler, still_delay=config.still_delay,
                                  check_results=config.check_results)
+        self.jobs = JobService(self.services.state_dir, self.services.bus, self.services.data_dir, config.jobs,
+                               engine_kwargs=config.job_engine_kwargs)
+        self.services.jobs = self.jobs
         self.sessions: set[Session] = set()
         self.outboxes: dict[Session, Outbox] = {}
         self.origins = OriginPolicy(config.allow_origins, own_names=(config.host,))
@@ -234,6 +243,8 @@ class Gateway:
         # up, and a machine without GL still serves everything but frames.
         self._worker_start = asyncio.ensure_future(self._start_worker())
         self.scheduler.start()
+        # Reaps what a previous run left (a kill -9 mid-job), then runs queued jobs in worker processes.
+        await self.jobs.start()
         self._server = await ws_serve(
             self._handler, self.config.host, self.config.port,
             process_request=self._process_request,
@@ -279,6 +290,7 @@ class Gateway:
         await self.scheduler.stop()
         if self._worker_start is not None and not self._worker_start.done():
             self._worker_start.cancel()
+        await self.jobs.close()
         await self.worker.close()
 
     async def _announce_shutdown(self) -> None:
@@ -512,7 +524,8 @@ def run_server(host: str = "127.0.0.1", port: int = 8765, data_dir: str | Path |
                limit_overrides: Iterable[str] = (), engine_factory: str = DEFAULT_ENGINE,
                engine_kwargs: dict | None = None, worker_env: dict | None = None,
                allow_origins: Iterable[str] = (), certfile: str | Path | None = None,
-               keyfile: str | Path | None = None) -> None:
+               keyfile: str | Path | None = None, job_overrides: dict | None = None,
+               job_engine_kwargs: dict | None = None) -> None:
     """Serve until SIGINT or SIGTERM (blocking). The entry point ``volserve serve`` calls.
 
     Args:
@@ -529,6 +542,8 @@ def run_server(host: str = "127.0.0.1", port: int = 8765, data_dir: str | Path |
         engine_factory, engine_kwargs, worker_env: the render engine to run in the worker.
         allow_origins: browser origins allowed on ``/ws`` besides the server's own and loopback.
         certfile, keyfile: PEM files: serve https/wss (stdlib ssl).
+        job_overrides: settings over the config file's ``[jobs]`` table (``{"workers": 2}``).
+        job_engine_kwargs: job worker engine arguments (tests inject a synthetic evaluator).
     """
     release_big_buffers_to_os()
     state = Path(state_dir)
@@ -540,7 +555,8 @@ def run_server(host: str = "127.0.0.1", port: int = 8765, data_dir: str | Path |
                           web_root=Path(web_root) if web_root else None, engine_factory=engine_factory,
                           engine_kwargs=dict(engine_kwargs or {}), worker_env=dict(worker_env or {}),
                           allow_origins=tuple(allow_origins), certfile=Path(certfile) if certfile else None,
-                          keyfile=Path(keyfile) if keyfile else None)
+                          keyfile=Path(keyfile) if keyfile else None,
+                          jobs=JobsConfig.load(config, job_overrides), job_engine_kwargs=dict(job_engine_kwargs or {}))
 
     async def main() -> None:
         task = asyncio.ensure_future(serve(server_config))

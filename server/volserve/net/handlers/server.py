@@ -44,7 +44,22 @@ def capabilities(services: Services) -> dict:
         "notifications": list(NOTIFICATIONS),
         "batches": False,
         "defaults": defaults(),
+        "jobs": jobs_capabilities(services),
     }
+
+
+def jobs_capabilities(services: Services) -> dict:
+    """What ``jobs.submit`` accepts (the search's own tables) and fills in, and how many jobs run at once."""
+    from ...jobs import spec
+    from ...search.algorithms import ALGORITHMS
+    from ...search.space import SPACES
+    svc = services.jobs
+    workers = 0 if svc is None or getattr(svc, "executor", None) is None else svc.config.workers
+    return {"kinds": list(spec.KINDS), "basis": list(SPACES), "algorithms": list(ALGORITHMS),
+            "defaults": {k: v for k, v in spec.SearchJob(synthetic={"kind": "sphere"}).to_json().items()
+                         if k not in ("kind", "synthetic", "budget")},
+            "views": [spec.MIN_VIEWS, spec.MAX_VIEWS], "resolution": [spec.MIN_RESOLUTION, spec.MAX_RESOLUTION],
+            "workers": workers}
 
 
 def defaults() -> dict:
