@@ -8,7 +8,7 @@ from volserve.render.scene import MAX_LIGHTS, PARTS, Scene, SceneError, TooManyL
 from volserve.tf.presets import PRESETS
 
 HEADLIGHT = {"id": "l1", "type": "directional", "space": "camera", "direction": [0.0, 0.0, -1.0],
-             "color": [1.0, 1.0, 1.0], "intensity": 1.0}
+             "color": [1.0, 1.0, 1.0], "intensity": 1.0, "shadows": False, "cone_angle": 3.0}
 
 
 def test_default_is_the_camera_space_headlight_and_empty_list_is_allowed():
@@ -21,9 +21,9 @@ def test_light_defaults_and_normal_form():
                                      {"type": "directional", "space": "world", "color": [1, 0, 0], "intensity": 2}]})
     assert sc.to_json()["lights"] == [
         {"id": "l1", "type": "point", "space": "camera", "position": [1.0, 2.0, 3.0], "color": [1.0, 1.0, 1.0],
-         "intensity": 1.0},
+         "intensity": 1.0, "shadows": False, "cone_angle": 3.0},
         {"id": "l2", "type": "directional", "space": "world", "direction": [0.0, 0.0, -1.0], "color": [1.0, 0.0, 0.0],
-         "intensity": 2.0}]
+         "intensity": 2.0, "shadows": False, "cone_angle": 3.0}]
     assert Scene.from_json(sc.to_json()).to_json() == sc.to_json()
 
 
@@ -38,7 +38,8 @@ def test_missing_ids_take_the_lowest_unused():
     ([{"id": "a", "type": "point", "position": [0, 0, 0]}, {"id": "a", "type": "directional"}], "/lights/1/id"),
     ([{"id": "has space", "type": "directional"}], "/lights/0/id"),
     ([{"id": "x" * 33, "type": "directional"}], "/lights/0/id"),
-    ([{"type": "spot"}], "/lights/0/type"),
+    ([{"type": "laser"}], "/lights/0/type"),
+    ([{"type": "spot"}], "/lights/0/position"),
     ([{}], "/lights/0/type"),
     ([{"type": "point"}], "/lights/0/position"),
     ([{"type": "point", "position": [0, 0, 0], "direction": [0, 0, 1]}], "/lights/0/direction"),
@@ -47,9 +48,16 @@ def test_missing_ids_take_the_lowest_unused():
     ([{"type": "directional", "space": "eye"}], "/lights/0/space"),
     ([{"type": "directional", "color": [2, 0, 0]}], "/lights/0/color"),
     ([{"type": "directional", "intensity": -1}], "/lights/0/intensity"),
-    # removed from the schema until shadows exist: accepting and ignoring them would be a defect
-    ([{"type": "directional", "shadows": True}], "/lights/0/shadows"),
-    ([{"type": "directional", "cone_angle": 5}], "/lights/0/cone_angle"),
+    # issue 8: shadows and the soft-shadow cone (half aperture) are implemented; bad values are refused
+    ([{"type": "directional", "shadows": 1}], "/lights/0/shadows"),
+    ([{"type": "directional", "cone_angle": 46}], "/lights/0/cone_angle"),
+    ([{"type": "directional", "cone_angle": -1}], "/lights/0/cone_angle"),
+    ([{"type": "point", "position": [0, 0, 0], "spot_angle": 10}], "/lights/0/spot_angle"),
+    ([{"type": "spot", "position": [0, 0, 0], "spot_angle": 0}], "/lights/0/spot_angle"),
+    ([{"type": "spot", "position": [0, 0, 0], "spot_falloff": 2}], "/lights/0/spot_falloff"),
+    ([{"type": "area", "position": [0, 0, 0], "edge_u": [1, 0, 0], "edge_v": [2, 0, 0]}], "/lights/0/edge_v"),
+    ([{"type": "area", "position": [0, 0, 0], "edge_u": [0, 0, 0]}], "/lights/0/edge_u"),
+    ([{"type": "area", "position": [0, 0, 0], "direction": [0, 0, 1]}], "/lights/0/direction"),
     ("headlight", "/lights"),
 ])
 def test_bad_lights_name_their_path(lights, path):

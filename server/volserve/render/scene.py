@@ -23,10 +23,19 @@ PARTS = ("camera", "tf", "lights", "render")
 #: Lights a scene may hold unless the caller passes another bound; the session passes its
 #: configured ``limits.max_lights``, the engine (behind the session's check) none.
 MAX_LIGHTS = 8
-LIGHT_TYPES = ("directional", "point")
+LIGHT_TYPES = ("directional", "point", "spot", "area")
 LIGHT_SPACES = ("world", "camera")
 _LIGHT_ID = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
-_LIGHT_KEYS = ("id", "type", "direction", "position", "space", "color", "intensity")
+_LIGHT_KEYS = ("id", "type", "direction", "position", "space", "color", "intensity", "shadows", "cone_angle",
+               "spot_angle", "spot_falloff", "edge_u", "edge_v")
+#: Fields only some types have (a field of another type is refused, not ignored).
+_TYPE_KEYS = {"directional": {"direction"}, "point": {"position"},
+              "spot": {"position", "direction", "spot_angle", "spot_falloff"},
+              "area": {"position", "edge_u", "edge_v"}}
+#: Widest soft-shadow cone (half aperture, degrees): wider cones blur shadows into ambient occlusion.
+MAX_CONE_ANGLE = 45.0
+#: Lights that may cast shadows at once: each binds a shadow cache texture (light/plan.py).
+MAX_SHADOWED_LIGHTS = 8
 
 
 class SceneError(ValueError):
@@ -53,8 +62,17 @@ def default_tf_json() -> dict:
 
 @dataclass(frozen=True)
 class Light:
-    """A light source. ``direction`` is where a directional light's light travels; camera space
-    is x right, y up, −z forward with the origin at the eye (render/lighting.py)."""
+    """A light source. ``direction`` is where a directional light's light travels (and where a
+    spot points); camera space is x right, y up, −z forward with the origin at the eye
+    (render/lighting.py). A light may sit anywhere, inside the volume too.
+
+    ``shadows``: the light is attenuated by the volume (models phong_shadows and extinction);
+    ``cone_angle``: the half aperture in degrees of its soft-shadow cone (model extinction;
+    0 is a ray one light-cache cell wide). A spot lights the cone of half aperture
+    ``spot_angle`` around its direction, fading to 0 over the outer ``spot_falloff`` fraction of
+    that angle. An area light is the rectangle ``position ± edge_u/2 ± edge_v/2``, emitting
+    from both faces.
+    """
 
     id: str
     type: str = "directional"
@@ -63,15 +81,27 @@ class Light:
     position: tuple[float, float, float] | None = None
     color: tuple[float, float, float] = (1.0, 1.0, 1.0)
     intensity: float = 1.0
+    shadows: bool = False
+    cone_angle: float = 3.0
+    spot_angle: float | None = None
+    spot_falloff: float | None = None
+    edge_u: tuple[float, float, float] | None = None
+    edge_v: tuple[float, float, float] | None = None
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"id": self.id, "type": self.type, "space": self.space}
-        if self.type == "directional":
-            out["direction"] = list(self.direction or ())
-        else:
+        if self.type != "directional":
             out["position"] = list(self.position or ())
+        if self.type in ("directional", "spot"):
+            out["direction"] = list(self.direction or ())
+        if self.type == "spot":
+            out["spot_angle"], out["spot_falloff"] = self.spot_angle, self.spot_falloff
+        if self.type == "area":
+            out["edge_u"], out["edge_v"] = list(self.edge_u or ()), list(self.edge_v or ())
         out["color"] = list(self.color)
         out["intensity"] = self.intensity
+        out["shadows"] = self.shadows
+        out["cone_angle"] = self.cone_angle
         return out
 
     @classmethod
@@ -89,19 +119,45 @@ class Light:
         if space not in LIGHT_SPACES:
             raise SceneError(f"light space must be one of {LIGHT_SPACES}", f"{where}/space")
         kw: dict[str, Any] = {"id": light_id, "type": typ, "space": space}
-        if typ == "directional":
-            if "position" in obj:
-                raise SceneError("a directional light has a direction, not a position", f"{where}/position")
+        for k in obj:
+            if k in set().union(*_TYPE_KEYS.values()) and k not in _TYPE_KEYS[typ]:
+                has = " and ".join(sorted(_TYPE_KEYS[typ]))
+                raise SceneError(f"a {typ} light has {has}, not {k}", f"{where}/{k}")
+        kw["position"] = kw["direction"] = None
+        if typ != "directional":
+            if "position" not in obj:
+                raise SceneError(f"a {typ} light needs a position", f"{where}/position")
+            kw["position"] = _vec3(obj["position"], f"{where}/position")
+        if typ in ("directional", "spot"):
             d = _vec3(obj.get("direction", (0.0, 0.0, -1.0)), f"{where}/direction")
             if not any(d):
                 raise SceneError("light direction must not be zero", f"{where}/direction")
-            kw["direction"], kw["position"] = d, None
-        else:
-            if "direction" in obj:
-                raise SceneError("a point light has a position, not a direction", f"{where}/direction")
-            if "position" not in obj:
-                raise SceneError("a point light needs a position", f"{where}/position")
-            kw["position"], kw["direction"] = _vec3(obj["position"], f"{where}/position"), None
+            kw["direction"] = d
+        if typ == "spot":
+            angle, falloff = obj.get("spot_angle", 30.0), obj.get("spot_falloff", 0.25)
+            if not _number(angle) or not 0.0 < angle <= 90.0:
+                raise SceneError("spot_angle (half aperture, degrees) must be in (0, 90]", f"{where}/spot_angle")
+            if not _number(falloff) or not 0.0 <= falloff <= 1.0:
+                raise SceneError("spot_falloff must be in [0, 1]", f"{where}/spot_falloff")
+            kw["spot_angle"], kw["spot_falloff"] = float(angle), float(falloff)
+        if typ == "area":
+            u = _vec3(obj.get("edge_u", (1.0, 0.0, 0.0)), f"{where}/edge_u")
+            v = _vec3(obj.get("edge_v", (0.0, 1.0, 0.0)), f"{where}/edge_v")
+            nu, nv = math.hypot(*u), math.hypot(*v)
+            cross = math.hypot(u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+            if nu == 0.0:
+                raise SceneError("edge_u must not be zero", f"{where}/edge_u")
+            if nv == 0.0 or cross <= 1e-6 * nu * nv:
+                raise SceneError("edge_v must be non-zero and not parallel to edge_u", f"{where}/edge_v")
+            kw["edge_u"], kw["edge_v"] = u, v
+        shadows = obj.get("shadows", False)
+        if not isinstance(shadows, bool):
+            raise SceneError("light shadows must be true or false", f"{where}/shadows")
+        cone = obj.get("cone_angle", 3.0)
+        if not _number(cone) or not 0.0 <= cone <= MAX_CONE_ANGLE:
+            raise SceneError(f"cone_angle (soft-shadow half aperture, degrees) must be in [0, {MAX_CONE_ANGLE:g}]",
+                             f"{where}/cone_angle")
+        kw["shadows"], kw["cone_angle"] = shadows, float(cone)
         color = _vec3(obj.get("color", (1.0, 1.0, 1.0)), f"{where}/color")
         if not all(0.0 <= c <= 1.0 for c in color):
             raise SceneError("light color components must be in [0, 1]", f"{where}/color")
@@ -142,6 +198,9 @@ def parse_lights(obj: Any, max_lights: int | None = MAX_LIGHTS) -> tuple[Light, 
             lid = f"l{n}"
             taken[lid] = i
         out.append(Light.from_json(item, lid, f"/{i}"))
+        if out[-1].shadows and sum(lt.shadows for lt in out) > MAX_SHADOWED_LIGHTS:
+            raise SceneError(f"at most {MAX_SHADOWED_LIGHTS} lights cast shadows (each has its own cache)",
+                             f"/{i}/shadows")
     return tuple(out)
 
 

@@ -1,0 +1,113 @@
+"""Where the light cache lives: its grid over the volume's box, and lights as the cache builds see them.
+
+The cache has ``cells`` per axis tiling the volume's box (the box spans the voxel centres,
+``extent = (dims − 1) · spacing``, centred on the origin of the volume frame the shaders work
+in). The extinction volume and its SAT hold one value per cell; the AO and shadow caches
+hold one value per cell *corner*, ``cells + 1`` points per axis: corner ``i`` is SAT index
+``i``, so a cube shell ``[i − r, i + r)`` of cells is symmetric about its point, and the
+caches reach the box faces exactly (a lit face has optical depth 0 there, not half a cell's).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .options import MAX_CACHE_CELLS
+
+
+@dataclass(frozen=True)
+class CacheGrid:
+    cells: tuple[int, int, int]             # (x, y, z)
+    extent: tuple[float, float, float]      # the box's size, world units (volume frame)
+
+    @property
+    def points(self) -> tuple[int, int, int]:
+        """Cache points per axis: the cell corners."""
+        return tuple(n + 1 for n in self.cells)  # type: ignore[return-value]
+
+    @property
+    def lo(self) -> np.ndarray:
+        return -0.5 * np.asarray(self.extent, dtype=np.float64)
+
+    @property
+    def cell(self) -> np.ndarray:
+        """Cell size per axis, world units."""
+        return np.asarray(self.extent, dtype=np.float64) / np.asarray(self.cells, dtype=np.float64)
+
+    @property
+    def unit(self) -> float:
+        """The length that ``samples_per_unit`` counts in: the box's longest edge (thesis Table 4.3)."""
+        return float(max(self.extent))
+
+    def point_positions(self, index: np.ndarray) -> np.ndarray:
+        """World positions of cache points ``index[..., (x, y, z)]``."""
+        return self.lo + np.asarray(index, dtype=np.float64) * self.cell
+
+    def texture_mapping(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(scale, offset) with cache texture coordinate = p · scale + offset: point i at texel centre i."""
+        pts = np.asarray(self.points, dtype=np.float64)
+        scale = 1.0 / (self.cell * pts)
+        offset = (-self.lo / self.cell + 0.5) / pts
+        return tuple(map(float, scale)), tuple(map(float, offset))
+
+
+def cache_grid(dims: tuple[int, int, int], spacing: tuple[float, float, float], cache_scale: float) -> CacheGrid:
+    """``round((N − 1) · cache_scale)`` cells per axis (at least 1, at most MAX_CACHE_CELLS)."""
+    cells = tuple(int(min(MAX_CACHE_CELLS, max(1, round((n - 1) * cache_scale)))) for n in dims)
+    extent = tuple(float((n - 1) * s) for n, s in zip(dims, spacing))
+    return CacheGrid(cells, extent)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class LightGeometry:
+    """A light as a shadow cache sees it, in the volume frame: the key of its cache (light/nodes.py).
+
+    The key is the geometry itself, not the light's version: a volume-fixed light keeps it while
+    the camera orbits (nothing to rebuild), a camera-fixed one gets a new one whenever it moves
+    relative to the volume (thesis Algorithm 4, line 16), and editing one light changes only its own.
+
+    ``kind``: "directional" (``vector`` = unit vector towards the light), "point" (``vector`` =
+    position; spots are point-like here, their beam is a shading factor) or "area" (``vector`` =
+    centre, ``edge_u``/``edge_v`` the rectangle's edges). ``tan_cone``: tangent of the soft-shadow
+    cone's half aperture (0 for shadow rays).
+    """
+
+    kind: str
+    vector: tuple[float, float, float]
+    tan_cone: float = 0.0
+    edge_u: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    edge_v: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def area_radius(self) -> float:
+        """Radius of the circle around an area light's rectangle (0 for other kinds)."""
+        if self.kind != "area":
+            return 0.0
+        u, v = np.asarray(self.edge_u), np.asarray(self.edge_v)
+        return 0.5 * float(max(np.linalg.norm(u + v), np.linalg.norm(u - v)))
+
+    def ray_targets(self) -> np.ndarray:
+        """Points shadow rays aim at: the position, or an area light's 2 x 2 stratum centres."""
+        c = np.asarray(self.vector, dtype=np.float64)
+        if self.kind != "area":
+            return c[None, :]
+        u, v = np.asarray(self.edge_u), np.asarray(self.edge_v)
+        return np.array([c + a * u + b * v for a in (-0.25, 0.25) for b in (-0.25, 0.25)])
+
+
+def light_geometry(light, rotation: np.ndarray, *, cone: bool) -> LightGeometry:
+    """A :class:`~volserve.render.lighting.WorldLight` in the volume frame (``rotation`` = Rᵀ)."""
+    r = np.asarray(rotation, dtype=np.float64)
+
+    def frame(v) -> tuple[float, float, float]:
+        return tuple(float(c) for c in r @ np.asarray(v, dtype=np.float64))  # type: ignore[return-value]
+
+    tan_cone = math.tan(math.radians(light.cone_angle)) if cone else 0.0
+    if not light.point:
+        return LightGeometry("directional", frame(light.vector), tan_cone)
+    if light.kind == "area":
+        return LightGeometry("area", frame(light.vector), tan_cone, frame(light.edge_u), frame(light.edge_v))
+    return LightGeometry("point", frame(light.vector), tan_cone)
