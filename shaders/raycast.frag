@@ -1,6 +1,6 @@
 // GPU ray casting (thesis 2.4) compositing by exponential extinction (Eq. 2.28), opacity-corrected or first-order alpha blending (Eqs. 2.25-2.26), MIP/MinIP/average.
 #version 430 core
-// @defines: COMPOSITING_EXTINCTION COMPOSITING_ALPHA_CORRECTED COMPOSITING_ALPHA_FIRST_ORDER COMPOSITING_MIP COMPOSITING_MINIP COMPOSITING_AVERAGE SHADING GRADIENT_PRECOMPUTED SKIP_EMPTY N_CLIP_PLANES FLOOR
+// @defines: COMPOSITING_EXTINCTION COMPOSITING_ALPHA_CORRECTED COMPOSITING_ALPHA_FIRST_ORDER COMPOSITING_MIP COMPOSITING_MINIP COMPOSITING_AVERAGE SHADING GRADIENT_PRECOMPUTED SKIP_EMPTY N_CLIP_PLANES FLOOR ADAPTIVE
 //
 // Contract (render/renderers/raycast.py sets these): the volume texture holds s in [0,1] (or raw floats);
 // lut() (include/lut.glsl) gives (r, g, b, tau*D0), the extinction over one reference step D0
@@ -8,7 +8,9 @@
 // World space is the volume's physical space centred on the volume; tc = p * u_inv_extent + 0.5.
 // Samples sit at segment midpoints (second order in the step; jittered rays jitter around
 // them), and positions are marched from the box entry point, so a far camera (u_eye far from
-// the box) costs no float32 precision in the sample positions.
+// the box) costs no float32 precision in the sample positions. PREINTEGRATED classifies each
+// segment by its front and back values (render/preintegration.py); ADAPTIVE takes each
+// segment's length from the brick it starts in (render/adaptive.py).
 
 #ifndef N_CLIP_PLANES
 #define N_CLIP_PLANES 0
@@ -42,11 +44,32 @@ uniform vec3 u_spacing;
 uniform float u_brick;          // voxels per brick edge
 uniform ivec3 u_brick_dims;
 #endif
+#if defined(SKIP_EMPTY) || defined(ADAPTIVE)
+#endif
 
 #ifdef SKIP_EMPTY
 // The part of [t.x, t.y] that crosses bricks the TF does not make transparent: a 3D DDA
 // (Amanatides & Woo) over the EmptySpaceMap. Samples outside it have tau = 0 exactly, so
 // trimming the march to it leaves the image unchanged. Trimming once per ray, instead of
+#ifdef ADAPTIVE
+uniform sampler3D u_brick_step; // BrickSteps: the step each brick allows, voxels of D0
+uniform float u_adaptive_max;   // the largest factor over u_step
+uniform float u_ref_step;       // D0, world units
+
+// Length of the segment starting at s (from the box entry p0): u_step times the largest power
+// of two the brick allows, ending at the brick's far face when coarser than u_step.
+float segment_length(vec3 p0, vec3 d, vec3 invd, float s) {
+    vec3 cell = u_brick * u_spacing;
+    vec3 grid0 = -0.5 * (u_dims - 1.0) * u_spacing;
+    ivec3 b = clamp(ivec3(floor((p0 + (s + 1e-3 * u_step) * d - grid0) / cell)), ivec3(0), u_brick_dims - 1);
+    float m = exp2(floor(log2(clamp(texelFetch(u_brick_step, b, 0).r * u_ref_step / u_step, 1.0, u_adaptive_max))));
+    if (m <= 1.0) return u_step;
+    vec3 tf = (grid0 + (vec3(b) + vec3(greaterThan(d, vec3(0.0)))) * cell - p0) * invd;
+    tf = mix(tf, vec3(1e30), lessThan(abs(d), vec3(1e-30)));
+    return clamp(min(min(tf.x, tf.y), tf.z) - s, u_step, m * u_step);
+}
+#endif
+
 // testing bricks inside the sample loop, keeps the loop branch-free: on SIMD hardware
 // (llvmpipe's 8-wide lanes, GPU warps) a per-sample skip only pays when every lane skips.
 vec2 occupied_interval(vec3 o, vec3 d, vec3 invd, vec2 t) {
@@ -143,6 +166,7 @@ void main() {
     s_last = occ.y - t.x;
 #endif
     for (int it = 0; it < u_max_steps; ++it) {
+    float s_cur = 0.0;    // PREINTEGRATED / ADAPTIVE: start of the next segment
         float seg0 = float(k) * u_step;
         if (seg0 >= L || T < u_ert) break;
         if (seg0 > s_last) break;
@@ -150,16 +174,38 @@ void main() {
         float len = seg1 - seg0;
         vec3 p = p0 + (seg0 + j * len) * d;
         vec3 tc = p * u_inv_extent + 0.5;
+    s_cur = max(0.0, occ.x - t.x - u_step);
+#endif
+#ifdef PREINTEGRATED
+    float s_front = texture(u_volume, (p0 + s_cur * d) * u_inv_extent + 0.5).r;
         vec4 c = lut(texture(u_volume, tc).r);
         float tau_len = c.a * u_inv_ref_step * len;      // tau(t_i) * dt
+#if defined(PREINTEGRATED) || defined(ADAPTIVE)
+        float seg0 = s_cur;
+        if (seg0 >= L || T < u_ert || seg0 > s_last) break;
+#ifdef ADAPTIVE
+        float seg1 = min(seg0 + segment_length(p0, d, invd, seg0), L);
+#else
+        float seg1 = min(seg0 + u_step, L);
+#endif
+        s_cur = seg1;
+#else
         if (tau_len > 0.0) {
             vec3 rgb = c.rgb;
 #ifdef SHADING
             rgb = shade(rgb, p, tc, d);
 #endif
+#endif
 #if defined(COMPOSITING_EXTINCTION)
             // Segment of constant tau and C: emission (1 - e^{-tau dt}) C, seen through e^{-depth}.
+#ifdef PREINTEGRATED
+        // The segment's integral of the TF between its front and back values (value linear in between).
+        float s_back = texture(u_volume, (p0 + seg1 * d) * u_inv_extent + 0.5).r;
+        vec4 c = preint(s_front, s_back);
+        s_front = s_back;
+#else
             color += T * (1.0 - exp(-tau_len)) * rgb;
+#endif
             depth += tau_len;
             T = exp(-depth);
 #elif defined(COMPOSITING_ALPHA_CORRECTED)

@@ -16,6 +16,9 @@ Compositing = Literal["extinction", "alpha_corrected", "alpha_first_order", "mip
 COMPOSITING: tuple[str, ...] = ("extinction", "alpha_corrected", "alpha_first_order", "mip", "minip", "average")
 #: Former names, refused with a message naming the new one.
 _RENAMED = {"alpha": "alpha_first_order"}
+#: The forms that integrate the volume rendering integral exactly per segment of constant tau:
+#: pre-integration and adaptive steps apply to them.
+INTEGRAL_FORMS: tuple[str, ...] = ("extinction", "alpha_corrected")
 #: Renderer names, from the table (render/renderers/__init__.py), the one place they live.
 RENDERERS: tuple[str, ...] = tuple(_TABLE)
 GRADIENTS: tuple[str, ...] = ("auto", "on_the_fly", "precomputed")
@@ -66,6 +69,24 @@ class RenderOptions:
     material: Material = field(default_factory=Material)
 
     def __post_init__(self) -> None:
+    #: Pre-integrated classification (render/preintegration.py): segment integrals of the TF
+    #: between front and back values instead of one sample; extinction and alpha_corrected.
+    preintegrated: bool = False
+    #: Error budget of adaptive per-brick steps (render/adaptive.py); 0 keeps the fixed step.
+    adaptive_error: float = 0.0
+    #: The lighting model and its light cache (light/options.py); applies while ``shading`` is on.
+    illumination: Illumination = field(default_factory=Illumination)
+    #: "color", or one lighting term alone ("shadow": the first light's, "ao") with colour's weights.
+    output: str = "color"
+    #: The plane of the ``slice`` renderer (render/slice_options.py).
+    slice: SliceOptions = field(default_factory=SliceOptions)
+    #: Data value -> grey for slices and the MIP/MinIP/average projections: "auto", "tf" or {center, width}.
+    window: str | Window = "auto"
+
+    @property
+    def lighting(self) -> str:
+        """The lighting model in effect: ``illumination.model`` while shading is on, else ``none``."""
+        return self.illumination.model if self.shading else "none"
         _check(self.renderer in RENDERERS, f"render.renderer must be one of {RENDERERS}", "/renderer")
         if self.compositing in _RENAMED:
             raise OptionsError(f"render.compositing {self.compositing!r} is now {_RENAMED[self.compositing]!r} "
@@ -93,6 +114,19 @@ class RenderOptions:
                "render.background is RGBA in [0, 1]", "/background")
 
     @classmethod
+        features = getattr(_TABLE[self.renderer], "features", ())
+        _check(_finite(self.adaptive_error) and 0.0 <= self.adaptive_error <= 1.0,
+               "render.adaptive_error must be in [0, 1] (0: fixed step)", "/adaptive_error")
+        for name, on in (("preintegrated", self.preintegrated), ("adaptive", self.adaptive_error > 0)):
+            path = "/preintegrated" if name == "preintegrated" else "/adaptive_error"
+            _check(not on or name in features, f"renderer {self.renderer!r} has no {name} sampling", path)
+            _check(not on or self.compositing in INTEGRAL_FORMS,
+                   f"{name} sampling needs compositing {INTEGRAL_FORMS}, not {self.compositing!r}", path)
+        _check(self.output in OUTPUTS, f"render.output must be one of {OUTPUTS}", "/output")
+        _slice_errors(parse_window, self.window, "/window")
+        _check(self.output == "color" or self.compositing not in ("mip", "minip", "average"),
+               f"render.output {self.output!r} needs a compositing form that lights samples "
+               f"(not {self.compositing!r})", "/output")
     def from_json(cls, obj: dict) -> "RenderOptions":
         known = {f.name for f in fields(cls)}
         for k in obj:
@@ -110,13 +144,13 @@ class RenderOptions:
             kw["crop"] = (tuple(map(float, c["min"])), tuple(map(float, c["max"])))
         if "background" in kw:
             kw["background"] = tuple(float(c) for c in kw["background"])
-        for name, typ in (("step", float), ("ert", float), ("seed", int)):
+        for name, typ in (("step", float), ("ert", float), ("seed", int), ("adaptive_error", float)):
             if name in kw:
                 try:
                     kw[name] = typ(kw[name])
                 except (TypeError, ValueError):
                     raise OptionsError(f"render.{name} must be a number", f"/{name}") from None
-        for name in ("shading", "jitter", "skip_empty"):
+        for name in ("shading", "jitter", "skip_empty", "preintegrated"):
             if name in kw:
                 _check(isinstance(kw[name], bool), f"render.{name} must be true or false", f"/{name}")
         return cls(**kw)

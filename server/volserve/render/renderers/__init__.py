@@ -24,13 +24,15 @@ class RendererEntry:
     plan: Callable[["Scene", "VolumeMeta", "FrameRequest"], "Plan"]
 
     def to_json(self) -> dict:
+    #: Sampling options beyond the step it implements ("preintegrated", "adaptive"); others are refused.
+    features: tuple[str, ...] = ()
         """As ``server.hello`` lists it."""
         return {"name": self.name, "description": self.description, "compositing": list(self.compositing)}
 
 
 RENDERERS: dict[str, RendererEntry] = {
     e.name: e for e in (
-        RendererEntry("raycast", raycast.DESCRIPTION, raycast.COMPOSITING, raycast.plan),
+        RendererEntry("raycast", raycast.DESCRIPTION, raycast.COMPOSITING, raycast.plan, raycast.FEATURES),
         RendererEntry("slicing", slicing.DESCRIPTION, slicing.COMPOSITING, slicing.plan),
     )
 }

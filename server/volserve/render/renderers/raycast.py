@@ -10,6 +10,7 @@ import numpy as np
 from ..nodes import ProgramVariant, VolumeTexture
 from ..plan import FrameRequest, FullScreenTriangle, Pass, Plan, VolumeMeta, frame_size, sorted_defines
 from ..transfer import reference_step
+from .. import adaptive
 from . import common
 
 if TYPE_CHECKING:
@@ -21,6 +22,8 @@ COMPOSITING = ("extinction", "alpha_corrected", "alpha_first_order", "mip", "min
 #: Compositing forms for which a brick with zero opacity contributes nothing; MIP, MinIP
 #: and average look at every value, so skipping would change their result.
 _SKIPPABLE = ("extinction", "alpha_corrected", "alpha_first_order")
+#: Sampling options beyond the fixed step (render/preintegration.py, render/adaptive.py).
+FEATURES = ("preintegrated", "adaptive")
 
 
 def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
@@ -44,6 +47,7 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
         if opts.compositing in _SKIPPABLE:
             if opts.skip_empty:
                 common.skip_empty(scene, volume, f)
+            adaptive.sampling(scene, volume, opts, f, float(np.linalg.norm(hi - lo)))
             if opts.shading:
                 common.shading(scene, volume, opts, f)
         common.clip_planes(opts, f)
