@@ -60,6 +60,10 @@ channels:
         $ref: '#/components/messages/tfPresetsRequest'
       tfPresetsResult:
         $ref: '#/components/messages/tfPresetsResult'
+      tfThumbnailRequest:
+        $ref: '#/components/messages/tfThumbnailRequest'
+      tfThumbnailResult:
+        $ref: '#/components/messages/tfThumbnailResult'
       tfSampleRequest:
         $ref: '#/components/messages/tfSampleRequest'
       tfSampleResult:
@@ -274,6 +278,20 @@ operations:
         $ref: '#/channels/ws'
       messages:
         - $ref: '#/channels/ws/messages/tfPresetsResult'
+        - $ref: '#/channels/ws/messages/error'
+  tfThumbnail:
+    action: receive
+    title: tf.thumbnail
+    summary: "One preset rendered small on an open volume, base64 in the result; cached per volume and preset."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/tfThumbnailRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/tfThumbnailResult'
         - $ref: '#/channels/ws/messages/error'
   tfSample:
     action: receive
@@ -834,6 +852,33 @@ components:
               properties:
                 result:
                   $ref: './schemas/scene.json#/$defs/presets_result'
+    tfThumbnailRequest:
+      name: tf.thumbnail
+      title: tf.thumbnail request
+      summary: "One preset rendered small on an open volume."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: tf.thumbnail
+                params:
+                  $ref: './schemas/scene.json#/$defs/thumbnail_params'
+    tfThumbnailResult:
+      name: tf.thumbnail result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/scene.json#/$defs/thumbnail_result'
     tfSampleRequest:
       name: tf.sample
       title: tf.sample request

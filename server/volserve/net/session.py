@@ -41,6 +41,7 @@ from .limits import Limits
 from .protocol import (MAX_JSON_DEPTH, Dispatcher, MethodSpec, Request, dumps, error_message, json_depth,
                        notification_message, pointer)
 from .scheduler import FrameScheduler, FrameStream, StillLane
+from .thumbnails import ThumbnailCache
 from .volumes import LoadedVolume, Upload, VolumeCache
 
 log = logging.getLogger("volserve.net.session")
@@ -117,6 +118,8 @@ class Services:
     #: the job service (volserve.jobs.service.JobService); None: net/handlers/jobs.py opens a queue-only
     #: one in state_dir on first use (protocol tests, servers without job workers)
     jobs: Any = None
+    #: preset thumbnails rendered per (volume, preset, size, format), shared by every connection
+    thumbnails: ThumbnailCache = field(default_factory=ThumbnailCache)
     dispatcher: Dispatcher | None = None
     _background: set[asyncio.Task] = field(default_factory=set)
 

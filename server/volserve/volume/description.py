@@ -14,6 +14,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from ..tf.auto import BINS, auto_tf_from_histogram
+from ..tf.modality import classify
 from .model import Volume, VolumeError
 
 
@@ -45,7 +46,8 @@ def describe_volume(volume: Volume, counts: np.ndarray | None = None) -> dict:
         counts: histogram counts if already known (default: the OpenCL histogram).
     """
     counts = histogram_counts(volume) if counts is None else counts
-    return {"info": {**volume.describe(), "histogram": histogram_json(volume, counts)},
+    modality = classify(volume.value_range, counts, volume.source)  # HU or not: which presets fit (tf/modality.py)
+    return {"info": {**volume.describe(), "histogram": histogram_json(volume, counts), "modality": modality},
             "extent": [float(e) for e in volume.extent],
             "nbytes": volume.nbytes,
             "default_tf": auto_tf_from_histogram(counts, volume.value_range)}

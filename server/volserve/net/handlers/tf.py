@@ -6,13 +6,17 @@ the thesis's basis functions and the colormaps: it is the same evaluation the LU
 
 from __future__ import annotations
 
+import asyncio
+import base64
 import math
 
 import numpy as np
 
 from ...tf import PRESETS, TFError, TransferFunction
+from ...tf.modality import fits
 from ..errors import InvalidParams
-from ..session import Session
+from ..session import Session, render_error
+from ..thumbnails import Thumbnail, cache_of, thumbnail_request
 from . import method
 
 #: Decimals kept in tf.sample results: 1e-6 is far below an 8-bit display step and keeps
@@ -22,7 +26,16 @@ SAMPLE_DECIMALS = 6
 
 @method("tf.presets", params="scene.json#/$defs/presets_params", result="scene.json#/$defs/presets_result")
 async def tf_presets(session: Session, params: dict) -> dict:
-    return {"presets": [p.to_json() for p in PRESETS.values()]}
+    """The preset library; with ``volume`` each preset says whether it fits it (tf/modality.py)."""
+    out = [p.to_json() for p in PRESETS.values()]
+    if "volume" in params:
+        modality = session.volume(params["volume"], "/params/volume").loaded.info.get("modality")
+        for p in out:
+            ok, why = fits(p["modality"], modality)
+            p["fits"] = ok
+            if not ok:
+                p["why"] = why
+    return {"presets": out}
 
 
 @method("tf.sample", params="scene.json#/$defs/sample_params", result="scene.json#/$defs/sample_result")
@@ -58,3 +71,34 @@ async def tf_sample(session: Session, params: dict) -> dict:
         raise InvalidParams("/params/tf: the TF has no finite value on this domain", path="/params/tf", reason="tf")
     return {"domain": [lo, hi], "n": n, "values": np.round(values, SAMPLE_DECIMALS).tolist(),
             "color": rgba[:, :3].tolist(), "opacity": rgba[:, 3].tolist()}
+
+
+@method("tf.thumbnail", params="scene.json#/$defs/thumbnail_params", result="scene.json#/$defs/thumbnail_result",
+        concurrent=True)
+async def tf_thumbnail(session: Session, params: dict) -> dict:
+    """One preset rendered small on an open volume (net/thumbnails.py), base64 in the result; cached."""
+    vol = session.volume(params["volume"], "/params/volume")
+    name = params["preset"]
+    if name not in PRESETS:
+        raise InvalidParams(f"/params/preset: unknown preset {name!r}; tf.presets lists them", path="/params/preset",
+                            reason="preset")
+    size = int(params.get("size", 96))
+    fmt = params.get("format", "jpeg")
+    cache = cache_of(session.services)
+    key = (vol.key, name, size, fmt)
+    item = cache.get(key)
+    cached = item is not None
+    if item is None:
+        try:
+            header, payload = await session.stills.submit(thumbnail_request(vol, name, size, fmt))
+        except asyncio.CancelledError:
+            raise
+        except BaseException as e:  # noqa: BLE001 - mapped to a wire error
+            raise render_error(e) from None
+        cache.renders += 1
+        item = Thumbnail(header, payload)
+        cache.put(key, item)
+    return {"preset": name, "width": int(item.header["width"]), "height": int(item.header["height"]),
+            "format": fmt, "cached": cached, "render_ms": float(item.header.get("render_ms", 0.0)),
+            "data": base64.b64encode(item.payload).decode("ascii")}
+
