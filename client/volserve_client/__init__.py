@@ -10,14 +10,15 @@ from volserve_proto.errors import (BadVolume, FileNotFound, InternalError, Inval
                                    LimitExceeded, MethodNotFound, ParseError, PathOutsideDataDir, RenderFailed,
                                    RpcError, UnknownId, UploadError)
 
-from .client import (AsyncClient, ConnectError, Datasets, Hello, Histogram, Preset, Renderer, Scene, SceneVersion,
-                     Subscription, TfSample, Volume, VolumeInfo)
+from .client import (AsyncClient, ConnectError, Datasets, Hello, Histogram, Job, JobEvent, JobProgress, JobResult,
+                     JobWatch, Preset, Renderer, Scene, SceneVersion, Subscription, TfSample, Volume, VolumeInfo)
 from .frames import Frame
-from .sync import Client, SyncSubscription
+from .sync import Client, SyncJobWatch, SyncSubscription
 
 __all__ = [
     "AsyncClient", "BadVolume", "Client", "ConnectError", "Datasets", "FileNotFound", "Frame", "Hello", "Histogram",
-    "InternalError", "InvalidParams", "InvalidRequest", "LimitExceeded", "MethodNotFound", "ParseError",
+    "InternalError", "InvalidParams", "InvalidRequest", "Job", "JobEvent", "JobProgress", "JobResult", "JobWatch",
+    "LimitExceeded", "MethodNotFound", "ParseError",
     "PathOutsideDataDir", "Preset", "RenderFailed", "Renderer", "RpcError", "Scene", "SceneVersion", "Subscription",
-    "SyncSubscription", "TfSample", "UnknownId", "UploadError", "Volume", "VolumeInfo",
+    "SyncJobWatch", "SyncSubscription", "TfSample", "UnknownId", "UploadError", "Volume", "VolumeInfo",
 ]

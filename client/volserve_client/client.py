@@ -238,6 +238,86 @@ class SceneVersion:
                    dict(d.get("scene", {})))
 
 
+@dataclass(frozen=True)
+class JobProgress:
+    """How far a job is: ``fraction`` and ``best_score`` never fall (also not across a server restart)."""
+
+    fraction: float = 0.0
+    evaluations: int = 0
+    best_score: float | None = None
+    eta_s: float | None = None
+    budget_exhausted: bool = False
+    phase: str | None = None
+
+    @classmethod
+    def from_json(cls, d: dict | None) -> "JobProgress":
+        d = d or {}
+        return cls(float(d.get("fraction", 0.0)), int(d.get("evaluations", 0)), d.get("best_score"),
+                   d.get("eta_s"), bool(d.get("budget_exhausted", False)), d.get("phase"))
+
+
+@dataclass(frozen=True)
+class Job:
+    """A TF-search job as ``jobs.get`` returns it (ids are server-wide and durable)."""
+
+    id: str
+    state: str
+    params: dict[str, Any]
+    progress: JobProgress
+    priority: int = 0
+    created: float | None = None
+    started: float | None = None
+    finished: float | None = None
+    attempts: int = 0
+    error: str | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.state in ("finished", "failed", "cancelled")
+
+    @classmethod
+    def from_json(cls, d: dict) -> "Job":
+        return cls(d["id"], d["state"], dict(d.get("params", {})), JobProgress.from_json(d.get("progress")),
+                   int(d.get("priority", 0)), d.get("created"), d.get("started"), d.get("finished"),
+                   int(d.get("attempts", 0)), d.get("error"))
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """One ranked result: ``tf`` is what :meth:`AsyncClient.update_scene` accepts as ``tf``."""
+
+    rank: int
+    score: float
+    params: dict[str, float]
+    group: int | None
+    tf: dict[str, Any]
+    domain: tuple[float, float]
+    opacity: np.ndarray          # (256,) opacity per reference step over ``domain``
+    similarity: float | None = None
+
+    @classmethod
+    def from_json(cls, d: dict) -> "JobResult":
+        o = d["opacity"]
+        return cls(int(d["rank"]), float(d["score"]), dict(d["params"]), d.get("group"), dict(d["tf"]),
+                   (float(o["domain"][0]), float(o["domain"][1])), np.asarray(o["values"], dtype=np.float32),
+                   d.get("similarity"))
+
+
+@dataclass(frozen=True)
+class JobEvent:
+    """A ``job.progress`` or ``job.finished`` notification."""
+
+    method: str
+    id: str
+    state: str
+    progress: JobProgress
+    error: str | None = None
+
+    @property
+    def finished(self) -> bool:
+        return self.method == "job.finished"
+
+
 def _id(obj: Any) -> str:
     return obj if isinstance(obj, str) else obj.id
 
@@ -293,8 +373,9 @@ class AsyncClient:
         self._closed_streams: set[str] = set()
         #: replies that match no pending request (errors with id null: garbage, bad chunks)
         self.orphans: asyncio.Queue[dict] = asyncio.Queue()
-        #: server notifications other than frames.error
+        #: server notifications other than frames.error (and job.* of jobs a JobWatch follows)
         self.notifications: asyncio.Queue[dict] = asyncio.Queue()
+        self._job_watches: dict[str, list[asyncio.Queue]] = {}
         self.closed_reason: str | None = None
         self._reader = asyncio.ensure_future(self._read())
 
@@ -364,6 +445,9 @@ class AsyncClient:
             if msg["method"] == "frames.error":
                 p = msg.get("params", {})
                 self._stream_queue(p.get("subscription", "")).put_nowait(from_wire(p.get("error", {})))
+            elif msg["method"].startswith("job.") and self._job_watches.get(msg.get("params", {}).get("id")):
+                for q in self._job_watches[msg["params"]["id"]]:
+                    q.put_nowait(msg)
             else:
                 self.notifications.put_nowait(msg)
             return
@@ -378,6 +462,9 @@ class AsyncClient:
 
     def _on_binary(self, data: bytes) -> None:
         header, payload = unpack_binary(data)
+        if header.get("type") == "thumbnail" and header.get("request") is not None:
+            self._request_frames[header["request"]] = Frame(header, payload)   # PNG: Frame.array() decodes it
+            return
         if header.get("type") != "frame":
             log.warning("ignoring binary message of type %r", header.get("type"))
             return
@@ -619,6 +706,119 @@ class AsyncClient:
             q.put_nowait(_CLOSED)
 
 
+    # -- jobs ------------------------------------------------------------------------
+    async def submit_job(self, path: str | None = None, synthetic: dict | None = None, *, basis: str | None = None,
+                         algorithm: str | None = None, seed: int | None = None, evaluations: int | None = None,
+                         seconds: float | None = None, views: int | None = None, resolution: int | None = None,
+                         priority: int | None = None, colormap: str | None = None,
+                         color: Sequence[float] | None = None) -> Job:
+        """Queue a TF search (``jobs.submit``) of a data-directory ``path`` or a ``synthetic`` volume.
+
+        Left-out fields take the server's defaults (``hello().capabilities["jobs"]["defaults"]``).
+        ``evaluations``/``seconds`` are the budget; the same ``seed`` and ``evaluations`` give the same results.
+        """
+        if (path is None) == (synthetic is None):
+            raise ValueError("give exactly one of path= or synthetic=")
+        params: dict[str, Any] = {"kind": "tf_search", **({"path": path} if path is not None else
+                                                           {"synthetic": synthetic})}
+        for key, value in (("basis", basis), ("algorithm", algorithm), ("seed", seed), ("views", views),
+                           ("resolution", resolution), ("priority", priority), ("colormap", colormap)):
+            if value is not None:
+                params[key] = value
+        if color is not None:
+            params["color"] = [float(c) for c in color]
+        budget = {k: v for k, v in (("evaluations", evaluations), ("seconds", seconds)) if v is not None}
+        if budget:
+            params["budget"] = budget
+        return Job.from_json((await self.call("jobs.submit", params))["job"])
+
+    async def get_job(self, job: Job | str) -> Job:
+        return Job.from_json(await self.call("jobs.get", {"id": _id(job)}))
+
+    async def list_jobs(self, state: str | None = None) -> list[Job]:
+        r = await self.call("jobs.list", {} if state is None else {"state": state})
+        return [Job.from_json(j) for j in r["jobs"]]
+
+    async def cancel_job(self, job: Job | str) -> Job:
+        """Cancel a queued or running job (it stops within 1 s; partial results stay)."""
+        return Job.from_json(await self.call("jobs.cancel", {"id": _id(job)}))
+
+    async def delete_job(self, job: Job | str) -> None:
+        await self.call("jobs.delete", {"id": _id(job)})
+
+    async def job_results(self, job: Job | str) -> list[JobResult]:
+        """Ranked results (partial, without groups, while the job runs)."""
+        r = await self.call("jobs.results", {"id": _id(job)})
+        return [JobResult.from_json(row) for row in r["results"]]
+
+    async def job_thumbnail(self, job: Job | str, rank: int) -> Frame:
+        """A result's thumbnail: a PNG :class:`Frame` (``.data`` the PNG bytes, ``.array()`` its pixels)."""
+        rid, result = await self._request("jobs.thumbnail", {"id": _id(job), "rank": int(rank)})
+        frame = self._request_frames.pop(rid, None)
+        if frame is None:
+            raise RpcError(f"jobs.thumbnail {rid}: result arrived without its image")
+        return Frame(frame.header, frame.data, result)
+
+    async def watch_job(self, job: Job | str) -> "JobWatch":
+        """Subscribe to a job; iterate the :class:`JobWatch` for its events (it ends after ``job.finished``)."""
+        jid = _id(job)
+        q: asyncio.Queue = asyncio.Queue()
+        self._job_watches.setdefault(jid, []).append(q)
+        try:
+            r = await self.call("jobs.subscribe", {"id": jid})
+        except BaseException:
+            self._job_watches[jid].remove(q)
+            raise
+        return JobWatch(self, Job.from_json(r["job"]), q)
+
+    async def unsubscribe_job(self, job: Job | str) -> None:
+        jid = _id(job)
+        self._job_watches.pop(jid, None)
+        await self.call("jobs.unsubscribe", {"id": jid})
+
+
+class JobWatch:
+    """Notifications of one job (``async for event in watch``); ``job`` is its state when the watch began.
+
+    Ends after ``job.finished``, or at once if the job had already ended.
+    """
+
+    def __init__(self, client: AsyncClient, job: Job, queue: asyncio.Queue) -> None:
+        self.client = client
+        self.job = job
+        self._queue = queue
+        self._done = False
+
+    def __aiter__(self) -> "JobWatch":
+        return self
+
+    async def __anext__(self) -> JobEvent:
+        if self._done:
+            raise StopAsyncIteration
+        msg = await self._queue.get()
+        p = msg.get("params", {})
+        event = JobEvent(msg["method"], p.get("id", self.job.id), p.get("state", ""),
+                         JobProgress.from_json(p.get("progress")), p.get("error"))
+        if event.finished:
+            self._done = True
+        return event
+
+    async def next(self, timeout: float | None = None) -> JobEvent:
+        return await asyncio.wait_for(self.__anext__(), timeout)
+
+    async def close(self) -> None:
+        try:
+            await self.client.unsubscribe_job(self.job.id)
+        except (ConnectionError, RpcError):
+            pass
+
+    async def __aenter__(self) -> "JobWatch":
+        return self
+
+    async def __aexit__(self, *exc: Any) -> None:
+        await self.close()
+
+
 class Subscription:
     """Frames of one ``frames.subscribe``, as an async iterator (``async with`` unsubscribes at exit).
 
@@ -676,8 +876,9 @@ class Subscription:
         await self.close()
 
 
-__all__ = ["AsyncClient", "ConnectError", "Datasets", "Hello", "Histogram", "Preset", "Renderer", "Scene",
-           "SceneVersion", "Subscription", "TfSample", "Volume", "VolumeInfo"]
+__all__ = ["AsyncClient", "ConnectError", "Datasets", "Hello", "Histogram", "Job", "JobEvent", "JobProgress",
+           "JobResult", "JobWatch", "Preset", "Renderer", "Scene", "SceneVersion", "Subscription", "TfSample", "Volume",
+           "VolumeInfo"]
 
 
 def upload_file_list(paths: "str | os.PathLike | Sequence[str | os.PathLike]") -> list[Path]:

@@ -17,8 +17,8 @@ from typing import Any, Coroutine, Iterator, Sequence, TypeVar
 
 import numpy as np
 
-from .client import (AsyncClient, Datasets, Hello, Preset, Scene, SceneVersion, Subscription, TfSample, Volume,
-                     VolumeInfo)
+from .client import (AsyncClient, Datasets, Hello, Job, JobEvent, JobResult, JobWatch, Preset, Scene, SceneVersion,
+                     Subscription, TfSample, Volume, VolumeInfo)
 from .frames import Frame
 
 T = TypeVar("T")
@@ -132,6 +132,64 @@ class Client:
     def unsubscribe(self, subscription: "SyncSubscription | str") -> None:
         sid = subscription if isinstance(subscription, str) else subscription.id
         self._run(self._client.unsubscribe(sid))
+
+    # -- jobs (AsyncClient's, one for one) ---------------------------------------------
+    def submit_job(self, path: str | None = None, synthetic: dict | None = None, **kw: Any) -> Job:
+        return self._run(self._client.submit_job(path, synthetic, **kw))
+
+    def get_job(self, job: Job | str) -> Job:
+        return self._run(self._client.get_job(job))
+
+    def list_jobs(self, state: str | None = None) -> list[Job]:
+        return self._run(self._client.list_jobs(state))
+
+    def cancel_job(self, job: Job | str) -> Job:
+        return self._run(self._client.cancel_job(job))
+
+    def delete_job(self, job: Job | str) -> None:
+        self._run(self._client.delete_job(job))
+
+    def job_results(self, job: Job | str) -> list[JobResult]:
+        return self._run(self._client.job_results(job))
+
+    def job_thumbnail(self, job: Job | str, rank: int) -> Frame:
+        return self._run(self._client.job_thumbnail(job, rank))
+
+    def watch_job(self, job: Job | str) -> "SyncJobWatch":
+        return SyncJobWatch(self, self._run(self._client.watch_job(job)))
+
+    def unsubscribe_job(self, job: Job | str) -> None:
+        self._run(self._client.unsubscribe_job(job))
+
+
+class SyncJobWatch:
+    """Blocking iterator over a job's events (ends after ``job.finished``); ``with`` unsubscribes at exit."""
+
+    def __init__(self, client: Client, watch: JobWatch) -> None:
+        self._client = client
+        self._watch = watch
+        self.job = watch.job
+
+    def __iter__(self) -> Iterator[JobEvent]:
+        return self
+
+    def __next__(self) -> JobEvent:
+        try:
+            return self._client._run(self._watch.__anext__(), timeout=None)
+        except StopAsyncIteration:
+            raise StopIteration from None
+
+    def next(self, timeout: float | None = None) -> JobEvent:
+        return self._client._run(self._watch.next(timeout), timeout=timeout)
+
+    def close(self) -> None:
+        self._client._run(self._watch.close())
+
+    def __enter__(self) -> "SyncJobWatch":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
 
 
 class SyncSubscription:
