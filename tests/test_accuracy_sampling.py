@@ -167,3 +167,20 @@ def test_preintegrated_and_adaptive_resources_rebuild_only_on_their_inputs():
     assert step({"tf": tf}) == {"tf_table": 1, "tf_lut": 1, "empty_space_map": 1, "preintegrated_tf": 1,
                                 "brick_steps": 1}
     assert step({"render": {"preintegrated": False, "adaptive_error": 0.0}}) == {"program": 1}
+
+
+def test_interactive_frames_take_the_frontiers_setting():
+    """render.interactive: step 1 with adaptive steps (the Pareto pick), still frames untouched."""
+    from volserve.render.plan import VolumeMeta, make_plan
+    vol = make_synthetic({"kind": "phantom", "size": 32})
+    sc = Scene.from_json({}, default_camera=framing_camera(vol.extent))
+    meta = VolumeMeta.of(vol)
+    still, inter = make_plan(sc, meta, 64, 64), make_plan(sc, meta, 64, 64, interactive=True)
+    assert "ADAPTIVE" not in dict(still.passes[0].defines) and still.step == 0.5
+    assert dict(inter.passes[0].defines).get("ADAPTIVE") is True and inter.step == 1.0
+    assert "brick_steps" in inter.kinds
+    mip = Scene.from_json({"render": {"compositing": "mip"}}, default_camera=framing_camera(vol.extent))
+    assert "ADAPTIVE" not in dict(make_plan(mip, meta, 64, 64, interactive=True).passes[0].defines)
+    with pytest.raises(SceneError) as e:
+        sc.update({"render": {"interactive": {"adaptive_error": 2}}})
+    assert e.value.path == "/render/interactive/adaptive_error"

@@ -52,7 +52,8 @@ def test_edits_rebuild_only_what_they_invalidate():
     before = dict(r.cache.builds)
     for interactive in (True, False, True, False):
         r.render(sc, vol, 32, 32, interactive=interactive)
-    assert _delta(before, dict(r.cache.builds)) == {"frame_target": 1}
+    # (interactive frames take adaptive steps, render.interactive: their program and brick steps once)
+    assert _delta(before, dict(r.cache.builds)) == {"frame_target": 1, "program": 1, "brick_steps": 1}
     # An update equal to the current state changes no version.
     v = dict(sc.versions)
     assert sc.update({"camera": sc.camera.to_json()}) == set() and sc.versions == v

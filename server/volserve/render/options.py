@@ -35,10 +35,17 @@ class OptionsError(ValueError):
 
 @dataclass(frozen=True)
 class Interactive:
-    """Quality while the camera moves: image scale and step (voxels), like ParaView's LOD."""
+    """Quality while the camera moves: image scale, step (voxels) and adaptive budget, like ParaView's LOD.
+
+    The defaults are the speed-against-error frontier's pick (docs/BENCHMARKS.md, "Pareto
+    frontier"): step 1 with adaptive steps (budget 0.004) was both faster (0.55x the time)
+    and 3x more accurate than the former step 2 at fixed steps on aneurism at 512^2, so a
+    256^2 interactive frame stays well inside the 100 ms budget with shading on.
+    """
 
     scale: float = 0.5
-    step: float = 2.0
+    step: float = 1.0
+    adaptive_error: float = 0.004
 
 
 @dataclass(frozen=True)
@@ -110,6 +117,8 @@ class RenderOptions:
                "render.interactive.scale must be in [0.05, 1]", "/interactive/scale")
         _check(_finite(self.interactive.step) and 0.0 < self.interactive.step <= 64.0,
                "render.interactive.step must be in (0, 64]", "/interactive/step")
+        _check(_finite(self.interactive.adaptive_error) and 0.0 <= self.interactive.adaptive_error <= 1.0,
+               "render.interactive.adaptive_error must be in [0, 1]", "/interactive/adaptive_error")
         _check(len(self.background) == 4 and all(_finite(c) and 0 <= c <= 1 for c in self.background),
                "render.background is RGBA in [0, 1]", "/background")
 
@@ -176,7 +185,10 @@ class RenderOptions:
         """The options actually used for one frame: interactive frames take the coarser step."""
         if not interactive:
             return self
-        return replace(self, step=max(self.step, self.interactive.step))
+        adaptive = self.adaptive_error
+        if self.compositing in INTEGRAL_FORMS and "adaptive" in getattr(_TABLE[self.renderer], "features", ()):
+            adaptive = max(adaptive, self.interactive.adaptive_error)
+        return replace(self, step=max(self.step, self.interactive.step), adaptive_error=adaptive)
 
 
 def _sub(cls, obj, path):
