@@ -60,6 +60,14 @@ channels:
         $ref: '#/components/messages/tfPresetsRequest'
       tfPresetsResult:
         $ref: '#/components/messages/tfPresetsResult'
+      tfImportRequest:
+        $ref: '#/components/messages/tfImportRequest'
+      tfImportResult:
+        $ref: '#/components/messages/tfImportResult'
+      tfExportRequest:
+        $ref: '#/components/messages/tfExportRequest'
+      tfExportResult:
+        $ref: '#/components/messages/tfExportResult'
       tfThumbnailRequest:
         $ref: '#/components/messages/tfThumbnailRequest'
       tfThumbnailResult:
@@ -278,6 +286,34 @@ operations:
         $ref: '#/channels/ws'
       messages:
         - $ref: '#/channels/ws/messages/tfPresetsResult'
+        - $ref: '#/channels/ws/messages/error'
+  tfImport:
+    action: receive
+    title: tf.import
+    summary: "Read a TF file (volserve, ParaView preset JSON, Slicer .vp) into TF JSON and render options."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/tfImportRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/tfImportResult'
+        - $ref: '#/channels/ws/messages/error'
+  tfExport:
+    action: receive
+    title: tf.export
+    summary: "Write a TF as a volserve, ParaView or Slicer file."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/tfExportRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/tfExportResult'
         - $ref: '#/channels/ws/messages/error'
   tfThumbnail:
     action: receive
@@ -852,6 +888,60 @@ components:
               properties:
                 result:
                   $ref: './schemas/scene.json#/$defs/presets_result'
+    tfImportRequest:
+      name: tf.import
+      title: tf.import request
+      summary: "Read a TF file (volserve, ParaView preset JSON, Slicer .vp) into TF JSON and render options."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: tf.import
+                params:
+                  $ref: './schemas/scene.json#/$defs/import_params'
+    tfImportResult:
+      name: tf.import result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/scene.json#/$defs/import_result'
+    tfExportRequest:
+      name: tf.export
+      title: tf.export request
+      summary: "Write a TF as a volserve, ParaView or Slicer file."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: tf.export
+                params:
+                  $ref: './schemas/scene.json#/$defs/export_params'
+    tfExportResult:
+      name: tf.export result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/scene.json#/$defs/export_result'
     tfThumbnailRequest:
       name: tf.thumbnail
       title: tf.thumbnail request

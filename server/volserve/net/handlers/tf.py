@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from ...tf import PRESETS, TFError, TransferFunction
+from ...tf.files import export_tf, import_tf
 from ...tf.modality import fits
 from ..errors import InvalidParams
 from ..session import Session, render_error
@@ -101,4 +102,35 @@ async def tf_thumbnail(session: Session, params: dict) -> dict:
     return {"preset": name, "width": int(item.header["width"]), "height": int(item.header["height"]),
             "format": fmt, "cached": cached, "render_ms": float(item.header.get("render_ms", 0.0)),
             "data": base64.b64encode(item.payload).decode("ascii")}
+
+
+def _value_range(session: Session, params: dict) -> tuple[float, float] | None:
+    if "volume" not in params:
+        return None
+    lo, hi = session.volume(params["volume"], "/params/volume").loaded.info["value_range"]
+    return (float(lo), float(hi))
+
+
+@method("tf.import", params="scene.json#/$defs/import_params", result="scene.json#/$defs/import_result")
+async def tf_import(session: Session, params: dict) -> dict:
+    """A TF file's text (volserve, ParaView preset JSON, Slicer .vp) as TF JSON plus the render options it sets."""
+    value_range = _value_range(session, params)
+    try:
+        return import_tf(params["text"], params.get("format", "auto"), value_range,
+                         params.get("rescale", "auto"), int(params.get("index", 0)))
+    except TFError as e:
+        where = f" (at {e.path} of the file)" if e.path.startswith("/line") else ""
+        field = "/params/format" if e.path == "/format" else "/params/index" if e.path == "/index" else "/params/text"
+        raise InvalidParams(f"{field}: {e.message}{where}", path=field, reason="tf file") from None
+
+
+@method("tf.export", params="scene.json#/$defs/export_params", result="scene.json#/$defs/export_result")
+async def tf_export(session: Session, params: dict) -> dict:
+    """A TF (and the render options a file can carry) written as a volserve, ParaView or Slicer file."""
+    value_range = _value_range(session, params)
+    try:
+        return export_tf(params["tf"], params["format"], value_range, params.get("render"),
+                         params.get("name", "volserve"))
+    except TFError as e:
+        raise InvalidParams(f"/params/tf{e.path}: {e.message}", path=f"/params/tf{e.path}", reason="tf") from None
 
