@@ -52,6 +52,10 @@ channels:
         $ref: '#/components/messages/volumeInfoRequest'
       volumeInfoResult:
         $ref: '#/components/messages/volumeInfoResult'
+      volumeProbeRequest:
+        $ref: '#/components/messages/volumeProbeRequest'
+      volumeProbeResult:
+        $ref: '#/components/messages/volumeProbeResult'
       volumeCloseRequest:
         $ref: '#/components/messages/volumeCloseRequest'
       volumeCloseResult:
@@ -258,6 +262,20 @@ operations:
         $ref: '#/channels/ws'
       messages:
         - $ref: '#/channels/ws/messages/volumeInfoResult'
+        - $ref: '#/channels/ws/messages/error'
+  volumeProbe:
+    action: receive
+    title: volume.probe
+    summary: "Values (data units), voxel indices and patient positions under world points."
+    channel:
+      $ref: '#/channels/ws'
+    messages:
+      - $ref: '#/channels/ws/messages/volumeProbeRequest'
+    reply:
+      channel:
+        $ref: '#/channels/ws'
+      messages:
+        - $ref: '#/channels/ws/messages/volumeProbeResult'
         - $ref: '#/channels/ws/messages/error'
   volumeClose:
     action: receive
@@ -834,6 +852,33 @@ components:
               properties:
                 result:
                   $ref: './schemas/volume.json#/$defs/info'
+    volumeProbeRequest:
+      name: volume.probe
+      title: volume.probe request
+      summary: "Values (data units), voxel indices and patient positions under world points."
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/request'
+            - type: object
+              required: [id, method]
+              properties:
+                method:
+                  const: volume.probe
+                params:
+                  $ref: './schemas/volume.json#/$defs/probe_params'
+    volumeProbeResult:
+      name: volume.probe result
+      payload:
+        schemaFormat: application/schema+json;version=2020-12
+        schema:
+          allOf:
+            - $ref: './schemas/envelope.json#/$defs/success'
+            - type: object
+              properties:
+                result:
+                  $ref: './schemas/volume.json#/$defs/probe_result'
     volumeCloseRequest:
       name: volume.close
       title: volume.close request

@@ -66,7 +66,7 @@ class FakeEngine:
     """Renders the scene's background colour; sleeps ``base_s + sleep_per_mpix * megapixels``."""
 
     concurrency = {"main": 1, "io": 1}
-    op_lanes = {"describe": "io"}
+    op_lanes = {"describe": "io", "probe": "io"}
 
     def __init__(self, sleep_per_mpix: float = 0.0, base_s: float = 0.0) -> None:
         self.sleep_per_mpix = sleep_per_mpix
@@ -128,6 +128,10 @@ class FakeEngine:
         self.described.append(volume["key"])
         return describe_volume(vol, counts=numpy_histogram_counts(vol))
 
+    def probe(self, req: dict) -> dict:
+        from volserve.volume.probe import probe
+        return probe(load_volume(req["volume"]["spec"]), req["points"], req.get("interpolation", "linear"))
+
     def drop_scene(self, scene_id: str) -> None:
         self.scenes.discard(scene_id)
         self.dropped_scenes.append(scene_id)
@@ -168,6 +172,9 @@ class InlineBackend:
             return self.engine.describe(volume)
         except ValueError as e:
             raise EngineValueError(str(e), getattr(e, "path", None), type(e).__name__) from None
+
+    async def probe(self, request: dict) -> dict:
+        return self.engine.probe(request)
 
     async def drop_scene(self, scene_id: str) -> None:
         self.engine.drop_scene(scene_id)

@@ -225,3 +225,12 @@ def view_camera(extent, direction=None, view: str | tuple = "default", projectio
     dist = hi
     return Camera(position=tuple(w * dist), target=(0.0, 0.0, 0.0), up=tuple(u), projection=projection, fov=fov,
                   height=2.0 * dist * math.tan(math.radians(fov) * 0.5))
+
+
+def orientation_capabilities() -> dict:
+    """``server.hello`` capabilities.orientation: the world convention and the standard views, so
+    clients label axes and place cameras without a copy of these tables."""
+    return {"space": "LPS", "centered": True,
+            "labels": {"x": ["R", "L"], "y": ["A", "P"], "z": ["I", "S"]},   # [negative, positive] end
+            "views": {name: {"direction": list(w), "up": list(u)} for name, (w, u) in STANDARD_VIEWS.items()},
+            "default_view": list(DEFAULT_VIEW), "fill": FILL}

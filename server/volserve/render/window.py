@@ -169,3 +169,18 @@ def projection_window_of(volume, compositing: str, crop=None) -> Window:
 def grey(values, window: Window):
     """The window applied to data values (numpy): the float64 counterpart of include/window.glsl."""
     return np.clip((np.asarray(values, dtype=np.float64) - window.center) / window.width + 0.5, 0.0, 1.0)
+
+
+#: Window/level presets in Hounsfield units (the common radiology settings), offered for CT in HU
+#: only (``volume.info.modality.hounsfield``, tf/modality.py).
+WINDOW_PRESETS: dict[str, Window] = {
+    "brain": Window(40.0, 80.0),
+    "bone": Window(400.0, 1800.0),
+    "lung": Window(-600.0, 1500.0),
+    "abdomen": Window(50.0, 400.0),
+}
+
+
+def window_presets_json() -> dict:
+    """``server.hello`` capabilities.windows: ``{name: {center, width, units: "HU"}}``."""
+    return {name: {**w.to_json(), "units": "HU"} for name, w in WINDOW_PRESETS.items()}

@@ -134,6 +134,11 @@ class RenderWorker:
         # Not retried: a load that crashed the worker (out of memory, a bad file) would do it again.
         return await self.supervisor.call("describe", volume, **kw)
 
+    async def probe(self, request: dict) -> dict:
+        """``{volume: {key, spec}, points, interpolation}`` -> ``{values, voxels, patient}`` (volume/probe.py),
+        in the io lane beside ``describe``; not retried (a read that crashed the worker would again)."""
+        return await self.supervisor.call("probe", request)
+
     async def drop_scene(self, scene_id: str) -> None:
         """Let the engine free what it cached for a scene (best effort: a dead child has nothing cached)."""
         await self._best_effort("drop_scene", scene_id)

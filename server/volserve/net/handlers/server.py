@@ -5,8 +5,11 @@ from __future__ import annotations
 import logging
 
 from ... import PROTOCOL_VERSION, __version__
+from ...render.camera import orientation_capabilities
 from ...render.options import COMPOSITING, RenderOptions
+from ...light.options import MODELS as ILLUMINATION_MODELS, OUTPUTS
 from ...render.renderers import RENDERERS
+from ...render.window import window_presets_json
 from ...render.scene import LIGHT_SPACES, LIGHT_TYPES, default_lights, default_tf_json
 from ...tf import BASIS_KINDS, COLORMAPS, PRESETS, TransferFunction
 from ...tf.basis import BASIS_PARAMS
@@ -37,8 +40,12 @@ def capabilities(services: Services) -> dict:
         "synthetic": list(SYNTHETIC),
         "light_types": list(LIGHT_TYPES),
         "light_spaces": list(LIGHT_SPACES),
+        "illumination_models": list(ILLUMINATION_MODELS),
+        "outputs": list(OUTPUTS),
         "formats": list(FORMATS),
         "upload": upload_capabilities(),
+        "orientation": orientation_capabilities(),
+        "windows": window_presets_json(),
         "limits": services.limits.to_json(),
         "gl": dict(getattr(services.backend, "info", {}) or {}),
         "notifications": list(NOTIFICATIONS),

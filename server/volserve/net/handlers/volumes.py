@@ -18,7 +18,7 @@ from ...volume.readers import list_datasets
 from ...volume.synthetic import describe_synthetic
 from ..errors import BadVolume, Cancelled, InvalidParams, LimitExceeded, RpcError, UnknownId, UploadError
 from ..protocol import ITEMSIZE, current_request
-from ..session import OpenVolume, Session, new_id
+from ..session import OpenVolume, Session, new_id, render_error
 from ..uploads import cancel_load, file_upload, raw_upload, remove_tree, track_load, upload_bytes
 from ..volumes import LoadedVolume, resolve_data_path
 from . import method
@@ -131,6 +131,22 @@ def add_volume(session: Session, key: str, spec: dict, loaded: LoadedVolume) -> 
 @method("volume.info", params="volume.json#/$defs/id_params", result="volume.json#/$defs/info")
 async def volume_info(session: Session, params: dict) -> dict:
     return session.volume(params["id"], "/params/id").loaded.info
+
+
+@method("volume.probe", params="volume.json#/$defs/probe_params", result="volume.json#/$defs/probe_result",
+        concurrent=True)
+async def volume_probe(session: Session, params: dict) -> dict:
+    """Values under world points (the cursor on a slice view), in data units: the render worker
+    holds the voxels (volume/probe.py); the gateway only forwards the points."""
+    vol = session.volume(params["id"], "/params/id")
+    request = {"volume": {"key": vol.key, "spec": vol.spec}, "points": params["points"],
+               "interpolation": params.get("interpolation", "linear")}
+    try:
+        return await session.services.backend.probe(request)
+    except asyncio.CancelledError:
+        raise
+    except BaseException as e:  # noqa: BLE001 - mapped to a wire error
+        raise render_error(e) from None
 
 
 @method("volume.close", params="volume.json#/$defs/id_params", result="volume.json#/$defs/close_result")
