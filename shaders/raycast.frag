@@ -33,24 +33,24 @@ uniform int u_max_steps;
 
 #include "include/rays.glsl"
 #include "include/lut.glsl"
+#include "include/window.glsl"
 #ifdef SHADING
 #include "include/shading.glsl"
+#endif
+#ifdef LIGHT_OUTPUT   // render.output shadow / ao: one lighting term instead of the colour
+#include "include/light.glsl"
 #endif
 
 #ifdef SKIP_EMPTY
 uniform sampler3D u_empty;      // EmptySpaceMap: 1 where the TF is transparent over a brick's value range
+#endif
+#if defined(SKIP_EMPTY) || defined(ADAPTIVE)
 uniform vec3 u_dims;            // voxels per axis
 uniform vec3 u_spacing;
 uniform float u_brick;          // voxels per brick edge
 uniform ivec3 u_brick_dims;
 #endif
-#if defined(SKIP_EMPTY) || defined(ADAPTIVE)
-#endif
 
-#ifdef SKIP_EMPTY
-// The part of [t.x, t.y] that crosses bricks the TF does not make transparent: a 3D DDA
-// (Amanatides & Woo) over the EmptySpaceMap. Samples outside it have tau = 0 exactly, so
-// trimming the march to it leaves the image unchanged. Trimming once per ray, instead of
 #ifdef ADAPTIVE
 uniform sampler3D u_brick_step; // BrickSteps: the step each brick allows, voxels of D0
 uniform float u_adaptive_max;   // the largest factor over u_step
@@ -70,6 +70,10 @@ float segment_length(vec3 p0, vec3 d, vec3 invd, float s) {
 }
 #endif
 
+#ifdef SKIP_EMPTY
+// The part of [t.x, t.y] that crosses bricks the TF does not make transparent: a 3D DDA
+// (Amanatides & Woo) over the EmptySpaceMap. Samples outside it have tau = 0 exactly, so
+// trimming the march to it leaves the image unchanged. Trimming once per ray, instead of
 // testing bricks inside the sample loop, keeps the loop branch-free: on SIMD hardware
 // (llvmpipe's 8-wide lanes, GPU warps) a per-sample skip only pays when every lane skips.
 vec2 occupied_interval(vec3 o, vec3 d, vec3 invd, vec2 t) {
@@ -145,9 +149,14 @@ void main() {
 #else
     float v = vsum / max(lsum, 1e-30);
 #endif
+#if defined(WINDOW) || defined(WINDOW_AUTO)
+    float g = window_grey(v);   // render.window: the projection windowed to grey (render/window.py)
+    vec4 res = vec4(g, g, g, 1.0);
+#else
     vec4 c = lut(v);
     float a = 1.0 - exp(-c.a);  // back to the TF opacity of one reference step
     vec4 res = vec4(c.rgb * a, a);
+#endif
     frag = res + (1.0 - res.a) * u_background;
 #else
     vec3 color = vec3(0.0);
@@ -157,6 +166,7 @@ void main() {
 #endif
     int k = 0;
     float s_last = L;
+    float s_cur = 0.0;    // PREINTEGRATED / ADAPTIVE: start of the next segment
 #ifdef SKIP_EMPTY
     vec2 occ = occupied_interval(o, d, invd, t);
     if (occ.x > occ.y) { frag = u_background; return; }   // only transparent bricks on this ray
@@ -164,22 +174,12 @@ void main() {
     // t differs from the box's by rounding, and an extra sample in an empty brick adds 0.
     k = max(0, int(floor((occ.x - t.x) / u_step - j)) - 1);  // same sample grid as the full ray
     s_last = occ.y - t.x;
-#endif
-    for (int it = 0; it < u_max_steps; ++it) {
-    float s_cur = 0.0;    // PREINTEGRATED / ADAPTIVE: start of the next segment
-        float seg0 = float(k) * u_step;
-        if (seg0 >= L || T < u_ert) break;
-        if (seg0 > s_last) break;
-        float seg1 = min(seg0 + u_step, L);
-        float len = seg1 - seg0;
-        vec3 p = p0 + (seg0 + j * len) * d;
-        vec3 tc = p * u_inv_extent + 0.5;
     s_cur = max(0.0, occ.x - t.x - u_step);
 #endif
 #ifdef PREINTEGRATED
     float s_front = texture(u_volume, (p0 + s_cur * d) * u_inv_extent + 0.5).r;
-        vec4 c = lut(texture(u_volume, tc).r);
-        float tau_len = c.a * u_inv_ref_step * len;      // tau(t_i) * dt
+#endif
+    for (int it = 0; it < u_max_steps; ++it) {
 #if defined(PREINTEGRATED) || defined(ADAPTIVE)
         float seg0 = s_cur;
         if (seg0 >= L || T < u_ert || seg0 > s_last) break;
@@ -190,22 +190,34 @@ void main() {
 #endif
         s_cur = seg1;
 #else
-        if (tau_len > 0.0) {
-            vec3 rgb = c.rgb;
-#ifdef SHADING
-            rgb = shade(rgb, p, tc, d);
+        float seg0 = float(k) * u_step;
+        if (seg0 >= L || T < u_ert) break;
+        if (seg0 > s_last) break;
+        float seg1 = min(seg0 + u_step, L);
 #endif
-#endif
-#if defined(COMPOSITING_EXTINCTION)
-            // Segment of constant tau and C: emission (1 - e^{-tau dt}) C, seen through e^{-depth}.
+        float len = seg1 - seg0;
+        vec3 p = p0 + (seg0 + j * len) * d;
+        vec3 tc = p * u_inv_extent + 0.5;
 #ifdef PREINTEGRATED
         // The segment's integral of the TF between its front and back values (value linear in between).
         float s_back = texture(u_volume, (p0 + seg1 * d) * u_inv_extent + 0.5).r;
         vec4 c = preint(s_front, s_back);
         s_front = s_back;
 #else
-            color += T * (1.0 - exp(-tau_len)) * rgb;
+        vec4 c = lut(texture(u_volume, tc).r);
 #endif
+        float tau_len = c.a * u_inv_ref_step * len;      // tau(t_i) * dt
+        if (tau_len > 0.0) {
+            vec3 rgb = c.rgb;
+#ifdef SHADING
+            rgb = shade(rgb, p, tc, d);
+#endif
+#ifdef LIGHT_OUTPUT
+            rgb = vec3(light_output(p));
+#endif
+#if defined(COMPOSITING_EXTINCTION)
+            // Segment of constant tau and C: emission (1 - e^{-tau dt}) C, seen through e^{-depth}.
+            color += T * (1.0 - exp(-tau_len)) * rgb;
             depth += tau_len;
             T = exp(-depth);
 #elif defined(COMPOSITING_ALPHA_CORRECTED)

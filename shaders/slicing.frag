@@ -34,6 +34,9 @@ uniform float u_slice_spacing;  // world units
 #ifdef SHADING
 #include "include/shading.glsl"
 #endif
+#ifdef LIGHT_OUTPUT   // render.output shadow / ao: one lighting term instead of the colour
+#include "include/light.glsl"
+#endif
 
 #ifdef SKIP_EMPTY
 uniform sampler3D u_empty;      // EmptySpaceMap: 1 where the TF is transparent over a brick's value range
@@ -77,6 +80,9 @@ void main() {
     vec3 rgb = s.rgb;
 #ifdef SHADING
     rgb = shade(rgb, p, tc, d);
+#endif
+#ifdef LIGHT_OUTPUT
+    rgb = vec3(light_output(p));
 #endif
 #if defined(COMPOSITING_EXTINCTION) || defined(COMPOSITING_ALPHA_CORRECTED)
     float a = 1.0 - exp(-tau_len);

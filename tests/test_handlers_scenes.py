@@ -17,7 +17,7 @@ from volserve.render.scene import Scene
 from volserve.tf import PRESETS, TransferFunction
 
 HEADLIGHT = {"id": "l1", "type": "directional", "space": "camera", "direction": [0.0, 0.0, -1.0],
-             "color": [1.0, 1.0, 1.0], "intensity": 1.0}
+             "color": [1.0, 1.0, 1.0], "intensity": 1.0, "shadows": False, "cone_angle": 3.0}
 
 
 def run(tmp_path, fn, **kw):

@@ -46,7 +46,7 @@ def test_defaults_are_what_the_server_fills_in(tmp_path):
     assert d["render"] == RenderOptions().to_json()
     assert d["lights"] == [{"id": "l1", **d["light"]}]
     assert d["light"] == {"type": "directional", "space": "camera", "direction": [0.0, 0.0, -1.0],
-                          "color": [1.0, 1.0, 1.0], "intensity": 1.0}
+                          "color": [1.0, 1.0, 1.0], "intensity": 1.0, "shadows": False, "cone_angle": 3.0}
     assert TransferFunction.from_json(d["tf"]).to_json() == d["tf"]      # normalised, preset expanded
 
 
@@ -82,7 +82,7 @@ def test_schema_enums_equal_the_servers_tables():
 
 
 def test_light_fields_are_exactly_what_the_scene_model_reads():
-    """Accepting and ignoring a field is a defect: shadows and cone_angle are refused until implemented."""
+    """Accepting and ignoring a field is a defect: the schema offers exactly the scene model's light fields."""
     from volserve.render.scene import Light
     props = set(schemas.schema_at("scene.json#/$defs/light")["properties"])
     assert props == set(Light.__dataclass_fields__)
@@ -97,3 +97,12 @@ def test_cache_budgets_reach_the_product_engine():
     assert engine_kwargs(explicit)["gpu_cache_bytes"] == 5
     fake = ServerConfig(limits=lim, engine_factory="fake_engine:FakeEngine", engine_kwargs={"base_s": 0.1})
     assert engine_kwargs(fake) == {"base_s": 0.1}
+
+
+def test_hello_lists_the_method_table(tmp_path):
+    """Clients validate against the table hello lists and keep no copy of it: it is the registry."""
+    from volserve.net.handlers import METHODS
+    methods = hello(tmp_path)["capabilities"]["methods"]
+    assert methods == {n: {"params": m.params, "result": m.result, "concurrent": m.concurrent}
+                       for n, m in METHODS.items()}
+    assert "scene.render" in methods and "render" not in methods

@@ -21,6 +21,8 @@ uniform sampler3D u_grad;      // GradientField resource (data units per physica
 uniform vec4 u_light_vec[N_LIGHTS];    // world: towards the light (w = 0) or its position (w = 1)
 uniform vec3 u_light_color[N_LIGHTS];  // colour x intensity
 #endif
+// light-cache terms, spot/area factors (render.illumination)
+#include "include/light.glsl"
 
 vec3 gradient_at(vec3 tc) {
 #ifdef GRADIENT_PRECOMPUTED
@@ -34,10 +36,13 @@ vec3 gradient_at(vec3 tc) {
 #endif
 }
 
-// color: classified colour at world point p (texture coordinate tc), seen along view_dir.
-vec3 shade(vec3 color, vec3 p, vec3 tc, vec3 view_dir) {
-    vec3 g = gradient_at(tc);
+// color: classified colour at world point p with gradient g (any positive scale), seen along
+// view_dir. Splatting passes the gradient it reconstructed (splat_composite.frag).
+vec3 shade_gradient(vec3 color, vec3 p, vec3 g, vec3 view_dir) {
     float len = length(g);
+#ifdef LIGHT_MEDIUM
+    if (len < 1e-8) return medium_light(color, p);  // extinction model: the medium scatters isotropically
+#endif
     if (len < 1e-8) return color;  // homogeneous region: no surface to light
     vec3 n = -g / len;
     vec3 diff = vec3(0.0), spec = vec3(0.0);
@@ -47,10 +52,17 @@ vec3 shade(vec3 color, vec3 p, vec3 tc, vec3 view_dir) {
         vec3 L = lv.w > 0.5 ? normalize(lv.xyz - p) : lv.xyz;
         vec3 h = L - view_dir;
         float hl = length(h);
-        diff += u_light_color[i] * abs(dot(n, L));
+        vec3 c = u_light_color[i];
+#ifdef LIGHT_FACTOR
+        c *= light_factor(i, p, L);   // spot beam, area cosine, shadow (include/light.glsl)
+#endif
+        diff += c * abs(dot(n, L));
         // A light straight behind the volume (L = view_dir) has no half vector: no highlight.
-        if (hl > 1e-6) spec += u_light_color[i] * pow(abs(dot(n, h)) / hl, u_material.w);
+        if (hl > 1e-6) spec += c * pow(abs(dot(n, h)) / hl, u_material.w);
     }
 #endif
-    return color * (u_material.x + u_material.y * diff) + u_material.z * spec;
+    return color * (u_material.x * ambient_light(p) + u_material.y * diff) + u_material.z * spec;
 }
+
+// color: classified colour at world point p (texture coordinate tc), seen along view_dir.
+vec3 shade(vec3 color, vec3 p, vec3 tc, vec3 view_dir) { return shade_gradient(color, p, gradient_at(tc), view_dir); }

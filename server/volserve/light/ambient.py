@@ -7,7 +7,8 @@ to R). In a homogeneous medium of extinction τ that is exp(−τR); in empty sp
 
 **The approximation.** ``shells`` cube shells ``[c − r_i, c + r_i)`` of cells around the cache
 point c (a cell corner, so the cubes are symmetric about it), r_i ≈ R·i/K rounded to cells
-(strictly growing). Shell i adds its mean τ times its radial thickness: weight =
+(at least one cell; a shell that the rounding leaves empty adds nothing, so a radius of fewer
+cells than shells has fewer shells). Shell i adds its mean τ times its radial thickness: weight =
 thickness / (D0 · cells in the shell), the thesis's inverse-square weighting (a shell of radius
 r has ∝ r² cells) normalised so homogeneous media are exact. Cells outside the volume are
 empty: the shell's sum is clipped, its cell count is not.
@@ -38,11 +39,11 @@ def shell_table(grid: CacheGrid, radius: float, shells: int, d0: float) -> tuple
     weight = np.zeros(shells)
     prev_count = 0
     for i in range(shells):
-        want = np.rint(radius * (i + 1) / shells / h).astype(np.int64)
-        half[i] = np.maximum(prev + 1, want)
+        want = np.maximum(np.rint(radius * (i + 1) / shells / h).astype(np.int64), 1)
+        half[i] = np.maximum(prev, want)
         count = int(np.prod(2 * half[i]))
         thickness = float(np.mean((half[i] - prev) * h))
-        weight[i] = thickness / (d0 * (count - prev_count))
+        weight[i] = thickness / (d0 * (count - prev_count)) if count > prev_count else 0.0
         prev, prev_count = half[i], count
     return half, weight, float(np.mean(half[-1] * h))
 

@@ -6,6 +6,8 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Literal
 
+from ..light.options import OUTPUTS, Illumination, IlluminationError
+from .slice_options import SliceOptions, SliceOptionsError, Window, parse_window, window_json
 from .renderers import RENDERERS as _TABLE
 
 Compositing = Literal["extinction", "alpha_corrected", "alpha_first_order", "mip", "minip", "average"]
@@ -14,11 +16,11 @@ Compositing = Literal["extinction", "alpha_corrected", "alpha_first_order", "mip
 #: the same integral by the over operator (VTK's form); ``alpha_first_order`` is Eq. 2.25-2.26,
 #: alpha = tau dt without correction (the thesis's baseline: over-estimates opacity at steps > D0).
 COMPOSITING: tuple[str, ...] = ("extinction", "alpha_corrected", "alpha_first_order", "mip", "minip", "average")
-#: Former names, refused with a message naming the new one.
-_RENAMED = {"alpha": "alpha_first_order"}
 #: The forms that integrate the volume rendering integral exactly per segment of constant tau:
 #: pre-integration and adaptive steps apply to them.
 INTEGRAL_FORMS: tuple[str, ...] = ("extinction", "alpha_corrected")
+#: Former names, refused with a message naming the new one.
+_RENAMED = {"alpha": "alpha_first_order"}
 #: Renderer names, from the table (render/renderers/__init__.py), the one place they live.
 RENDERERS: tuple[str, ...] = tuple(_TABLE)
 GRADIENTS: tuple[str, ...] = ("auto", "on_the_fly", "precomputed")
@@ -74,8 +76,6 @@ class RenderOptions:
     interactive: Interactive = field(default_factory=Interactive)
     background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     material: Material = field(default_factory=Material)
-
-    def __post_init__(self) -> None:
     #: Pre-integrated classification (render/preintegration.py): segment integrals of the TF
     #: between front and back values instead of one sample; extinction and alpha_corrected.
     preintegrated: bool = False
@@ -94,6 +94,8 @@ class RenderOptions:
     def lighting(self) -> str:
         """The lighting model in effect: ``illumination.model`` while shading is on, else ``none``."""
         return self.illumination.model if self.shading else "none"
+
+    def __post_init__(self) -> None:
         _check(self.renderer in RENDERERS, f"render.renderer must be one of {RENDERERS}", "/renderer")
         if self.compositing in _RENAMED:
             raise OptionsError(f"render.compositing {self.compositing!r} is now {_RENAMED[self.compositing]!r} "
@@ -121,8 +123,6 @@ class RenderOptions:
                "render.interactive.adaptive_error must be in [0, 1]", "/interactive/adaptive_error")
         _check(len(self.background) == 4 and all(_finite(c) and 0 <= c <= 1 for c in self.background),
                "render.background is RGBA in [0, 1]", "/background")
-
-    @classmethod
         features = getattr(_TABLE[self.renderer], "features", ())
         _check(_finite(self.adaptive_error) and 0.0 <= self.adaptive_error <= 1.0,
                "render.adaptive_error must be in [0, 1] (0: fixed step)", "/adaptive_error")
@@ -136,6 +136,8 @@ class RenderOptions:
         _check(self.output == "color" or self.compositing not in ("mip", "minip", "average"),
                f"render.output {self.output!r} needs a compositing form that lights samples "
                f"(not {self.compositing!r})", "/output")
+
+    @classmethod
     def from_json(cls, obj: dict) -> "RenderOptions":
         known = {f.name for f in fields(cls)}
         for k in obj:
@@ -145,8 +147,15 @@ class RenderOptions:
             kw["interactive"] = _sub(Interactive, kw["interactive"], "/interactive")
         if "material" in kw:
             kw["material"] = _sub(Material, kw["material"], "/material")
+        if "illumination" in kw:
+            kw["illumination"] = _illumination(kw["illumination"], Illumination.from_json)
+            _lit_model_turns_shading_on(obj, kw)
         if "clip_planes" in kw:
             kw["clip_planes"] = tuple(tuple(float(c) for c in p) for p in kw["clip_planes"])
+        if "slice" in kw:
+            kw["slice"] = _slice_errors(SliceOptions.from_json, kw["slice"], "/slice")
+        if "window" in kw:
+            kw["window"] = _slice_errors(parse_window, kw["window"], "/window")
         if kw.get("crop") is not None:
             c = kw["crop"]
             _check(isinstance(c, dict) and set(c) == {"min", "max"}, "render.crop is {min, max}", "/crop")
@@ -169,16 +178,21 @@ class RenderOptions:
         d["clip_planes"] = [list(p) for p in self.clip_planes]
         d["crop"] = None if self.crop is None else {"min": list(self.crop[0]), "max": list(self.crop[1])}
         d["background"] = list(self.background)
+        d["slice"] = self.slice.to_json()
+        d["window"] = window_json(self.window)
         return d
 
     def merged(self, obj: dict) -> "RenderOptions":
         """A copy with the given JSON fields replaced; nested objects merge one level deep."""
         base = self.to_json()
         for k, v in obj.items():
-            if k in ("interactive", "material") and isinstance(v, dict) and isinstance(base.get(k), dict):
+            if k in ("interactive", "material", "slice") and isinstance(v, dict) and isinstance(base.get(k), dict):
                 base[k] = {**base[k], **v}
+            elif k == "illumination":
+                base[k] = _illumination(v, self.illumination.merged).to_json()
             else:
                 base[k] = v
+        _lit_model_turns_shading_on(obj, base)
         return RenderOptions.from_json(base)
 
     def for_quality(self, interactive: bool) -> "RenderOptions":
@@ -189,6 +203,28 @@ class RenderOptions:
         if self.compositing in INTEGRAL_FORMS and "adaptive" in getattr(_TABLE[self.renderer], "features", ()):
             adaptive = max(adaptive, self.interactive.adaptive_error)
         return replace(self, step=max(self.step, self.interactive.step), adaptive_error=adaptive)
+
+
+def _slice_errors(parse, obj, path: str):
+    try:
+        return obj if isinstance(obj, SliceOptions) else parse(obj)
+    except SliceOptionsError as e:
+        raise OptionsError(str(e), f"{path}{e.path}") from None
+
+
+def _illumination(obj, parse) -> Illumination:
+    try:
+        return obj if isinstance(obj, Illumination) else parse(obj)
+    except IlluminationError as e:
+        raise OptionsError(str(e), f"/illumination{e.path}") from None
+
+
+def _lit_model_turns_shading_on(given: dict, kw: dict) -> None:
+    """Choosing a lit model without saying ``shading`` turns shading on: a model that shows nothing
+    until a second switch is flipped would look broken. An explicit ``shading`` wins."""
+    ill = given.get("illumination")
+    if "shading" not in given and isinstance(ill, dict) and ill.get("model", "none") != "none":
+        kw["shading"] = True
 
 
 def _sub(cls, obj, path):

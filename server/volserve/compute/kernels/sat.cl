@@ -17,7 +17,7 @@ __kernel void sat_rows(__global const float *v, const uint cx, const uint cy, co
     ulong acc = 0;
     for (uint x = 0; x < cx; ++x) {
         // v * 2^32 is exact in float (a power of two); the conversion rounds to the nearest integer.
-        acc += convert_ulong_sat_rte(v[in + x] * 0x1p32f);
+        acc += (ulong)rint(v[in + x] * 0x1p32f);
         s[out + x] = acc;
     }
 }

@@ -17,7 +17,7 @@ from ...volume.synthetic import SYNTHETIC
 from ..protocol import NOTIFICATIONS
 from ..session import Services, Session
 from ..uploads import upload_capabilities
-from . import method
+from . import METHODS, method
 
 log = logging.getLogger("volserve.net.session")
 
@@ -49,6 +49,10 @@ def capabilities(services: Services) -> dict:
         "limits": services.limits.to_json(),
         "gl": dict(getattr(services.backend, "info", {}) or {}),
         "notifications": list(NOTIFICATIONS),
+        # The method table itself: clients validate against the schemas it names and need no
+        # copy of it (the thin client has none).
+        "methods": {name: {"params": spec.params, "result": spec.result, "concurrent": spec.concurrent}
+                    for name, spec in METHODS.items()},
         "batches": False,
         "defaults": defaults(),
         "jobs": jobs_capabilities(services),

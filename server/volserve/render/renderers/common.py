@@ -33,15 +33,35 @@ class Feature:
     uniforms: dict[str, Any] = field(default_factory=dict)
 
 
-def camera(scene: "Scene", width: int, height: int, f: Feature) -> tuple[np.ndarray, float]:
-    """Primary rays of rays.glsl, matching :meth:`Camera.rays` pixel for pixel.
+def to_volume_frame(volume: VolumeMeta | None) -> np.ndarray:
+    """Rᵀ, the map from world space (LPS, centred on the volume) to the volume frame the shaders
+    work in (the voxel axes, centred): world = R @ frame with R = ``volume.direction``
+    (orthonormal, possibly a reflection). Camera vectors, lights and clip planes go through it;
+    the box, crop and textures stay axis-aligned in the volume frame."""
+    if volume is None:
+        return np.eye(3)
+    return np.asarray(volume.direction, dtype=np.float64).T
+
+
+def view_basis(scene: "Scene", volume: VolumeMeta | None, aspect: float) -> tuple[np.ndarray, ...]:
+    """:meth:`Camera.basis` with every vector in the volume frame. Each basis vector is mapped on
+    its own (never re-derived by a cross product), so a reflecting direction matrix mirrors
+    nothing: the ray through a pixel is the world ray through it, expressed in the frame."""
+    rt = to_volume_frame(volume)
+    return tuple(rt @ np.asarray(v, dtype=np.float64) for v in scene.camera.basis(aspect))
+
+
+def camera(scene: "Scene", width: int, height: int, f: Feature,
+           volume: VolumeMeta | None = None) -> tuple[np.ndarray, float]:
+    """Primary rays of rays.glsl, matching :meth:`Camera.rays` pixel for pixel (in the volume
+    frame of ``volume``: see :func:`to_volume_frame`).
 
     Returns the ray origin the shaders use and the camera's ray parameter on it. An
     orthographic camera's origin moves along the view direction (in float64, here) onto the
     plane through the volume's centre: its rays are the same lines, and a telephoto camera
     1e7 away no longer leaves float32 sample positions with a precision of one unit.
     """
-    eye, fwd, rs, us = scene.camera.basis(width / height)
+    eye, fwd, rs, us = view_basis(scene, volume, width / height)
     ortho = scene.camera.projection == "orthographic"
     t_eye = 0.0
     if ortho:
@@ -104,14 +124,32 @@ def shading(scene: "Scene", volume: VolumeMeta, opts: "RenderOptions", f: Featur
     lights = world_lights(scene.lights, scene.camera)
     f.defines["N_LIGHTS"] = len(lights)
     if lights:
-        f.uniforms["u_light_vec"] = [lt.vec4 for lt in lights]
+        rt = to_volume_frame(volume)
+        f.uniforms["u_light_vec"] = [(*(rt @ np.asarray(lt.vec4[:3])), lt.vec4[3]) for lt in lights]
         f.uniforms["u_light_color"] = [lt.radiance for lt in lights]
 
 
-def clip_planes(opts: "RenderOptions", f: Feature) -> None:
+def shades(opts: "RenderOptions") -> bool:
+    """Whether samples are shaded: shading on with a lighting model other than ``none``, and the frame
+    shows colour (``render.output`` shadow/ao replace the colour by one term, which needs no gradients)."""
+    return opts.lighting != "none" and opts.output == "color"
+
+
+def illumination(scene: "Scene", volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> None:
+    """The light cache of ``render.illumination`` (AO/bleeding, a shadow cache per light, spot and
+    area factors, ``render.output``) for any renderer's pass: call after :func:`shading`.
+    The pass's fragment shader includes ``include/shading.glsl`` (which includes ``light.glsl``)
+    and, for ``render.output``, ``include/light.glsl`` with ``rgb = vec3(light_output(p))``."""
+    from ...light.plan import illumination as light_feature
+    light_feature(scene, volume, opts, f)
+
+
+def clip_planes(opts: "RenderOptions", f: Feature, volume: VolumeMeta | None = None) -> None:
+    """World planes ``n·p + d >= 0`` in the volume frame: (Rᵀn)·q + d, the same set of points."""
     if opts.clip_planes:
+        rt = to_volume_frame(volume)
         f.defines["N_CLIP_PLANES"] = len(opts.clip_planes)
-        f.uniforms["u_planes"] = [tuple(p) for p in opts.clip_planes]
+        f.uniforms["u_planes"] = [(*(rt @ np.asarray(p[:3], dtype=np.float64)), p[3]) for p in opts.clip_planes]
 
 
 def background(opts: "RenderOptions") -> tuple[float, float, float, float]:

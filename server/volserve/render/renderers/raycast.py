@@ -11,6 +11,7 @@ from ..nodes import ProgramVariant, VolumeTexture
 from ..plan import FrameRequest, FullScreenTriangle, Pass, Plan, VolumeMeta, frame_size, sorted_defines
 from ..transfer import reference_step
 from .. import adaptive
+from ..window import projection_feature
 from . import common
 
 if TYPE_CHECKING:
@@ -30,7 +31,7 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
     opts = scene.render.for_quality(request.interactive)
     width, height = frame_size(scene, request)
     f = common.Feature()
-    common.camera(scene, width, height, f)
+    common.camera(scene, width, height, f, volume)
     lo, hi = common.box(volume, opts, f)
     step = opts.step * reference_step(volume)
     f.uniforms.update({"u_step": step, "u_ert": opts.ert, "u_seed": opts.seed & 0xFFFFFFFF,
@@ -44,13 +45,15 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
     else:
         common.classification(scene, volume, f)
         f.defines[f"COMPOSITING_{opts.compositing.upper()}"] = True
+        projection_feature(opts, volume, f)   # MIP/MinIP/average windowed by render.window (render/window.py)
         if opts.compositing in _SKIPPABLE:
             if opts.skip_empty:
                 common.skip_empty(scene, volume, f)
             adaptive.sampling(scene, volume, opts, f, float(np.linalg.norm(hi - lo)))
-            if opts.shading:
+            if common.shades(opts):
                 common.shading(scene, volume, opts, f)
-        common.clip_planes(opts, f)
+            common.illumination(scene, volume, opts, f)
+        common.clip_planes(opts, f, volume)
     program = ProgramVariant("fullscreen.vert", "raycast.frag", sorted_defines(f.defines))
     raycast = Pass("raycast", program, f.resources, f.uniforms, FullScreenTriangle())
     return Plan(passes=(raycast,), width=width, height=height, step=opts.step, interactive=request.interactive)

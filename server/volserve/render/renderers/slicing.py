@@ -34,18 +34,19 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
     opts = scene.render.for_quality(request.interactive)
     width, height = frame_size(scene, request)
     f = common.Feature()
-    eye, t_eye = common.camera(scene, width, height, f)
+    eye, t_eye = common.camera(scene, width, height, f, volume)
     lo, hi = common.box(volume, opts, f)
     common.classification(scene, volume, f)
     f.defines[f"COMPOSITING_{opts.compositing.upper()}"] = True
     if opts.skip_empty:
         common.skip_empty(scene, volume, f)
-    if opts.shading:
+    if common.shades(opts):
         common.shading(scene, volume, opts, f)
-    common.clip_planes(opts, f)
+    common.illumination(scene, volume, opts, f)
+    common.clip_planes(opts, f, volume)
 
     spacing = opts.step * reference_step(volume)
-    _, fwd, rs, us = scene.camera.basis(width / height)
+    _, fwd, rs, us = common.view_basis(scene, volume, width / height)
     depth = (box_corners(lo, hi) - eye) @ fwd   # from the rays' origin (moved for orthographic views)
     near, far = max(float(depth.min()), t_eye), float(depth.max())
     n = int(math.ceil((far - near) / spacing)) if far > near else 0
