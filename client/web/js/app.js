@@ -20,7 +20,8 @@ import { FrameStats } from './stats.js';
 import { ClipPanel, defaultClip, halfDiagonal } from './clipping.js';
 import { LightsPanel } from './lights.js';
 import { RenderControls, CameraControls } from './controls.js';
-import { DatasetPicker, PresetPicker, datasetKey, datasetName, presetFits, showVolumeInfo } from './datasets.js';
+import { DatasetPicker, datasetKey, datasetName, showVolumeInfo } from './datasets.js';
+import { PresetPicker } from './presets.js';
 import { ScreenshotPanel } from './screenshot.js';
 import { UploadPanel } from './upload.js';
 import { foldableSections } from './panels.js';
@@ -88,7 +89,14 @@ class App {
       onCopyLink: () => this._copyLink(),
     });
     this.datasets = new DatasetPicker({ onPick: (ds) => this._openDataset(ds, { keepView: false }) });
-    this.presetPicker = new PresetPicker({ onPick: (name) => this._applyPreset(name) });
+    this.presetPicker = new PresetPicker({
+      onPick: (name) => this._applyPreset(name), box: $('preset-tools'),
+      thumbnail: (preset, size) => this.rpc.call('tf.thumbnail', { volume: this.session.volumeId, preset, size },
+        { timeoutMs: 120000 }),
+      onLoadFile: (text, name) => this._loadTfFile(text, name),
+      onSave: (format) => this._saveTf(format),
+      onError: (e, context) => this._error(e, context),
+    });
     this.screenshot = new ScreenshotPanel({
       render: (size) => this.session.render(size),
       ready: async () => { await this._settled(); return this.session.live; },
@@ -236,6 +244,7 @@ class App {
       if (!info) return;
       this.dataset = ds;
       showVolumeInfo(info);
+      await this._presetsFor(info);
       this.tfEditor.setHistogram(info.histogram, info.value_range);
       this.clipPanel.setVolume(info);
       this.datasets.select(ds);
@@ -302,7 +311,7 @@ class App {
     this.clipPanel.setClip(defaultClip());
     if (this.camera.projection !== 'perspective') parts.camera = { projection: this.camera.projection };
     const kept = this.presetPicker.byName(this.presetName);
-    const preset = (kept && presetFits(kept, info) ? kept : null) || this.presetPicker.fitting(info);
+    const preset = (kept && this.presetPicker.fits(kept.name) ? kept : null) || this.presetPicker.fitting(info);
     this.presetName = preset ? preset.name : '';
     if (preset) parts.preset = preset.name;
     return parts;
@@ -383,6 +392,53 @@ class App {
     this.render = mergeRender(this.render, clone(patch));
     if (patch.shading !== undefined) this.lights.setShading(patch.shading);
     this._edit({ render: clone(patch) }, opts);
+  }
+
+  /** The presets that fit the open volume (tf.presets {volume}: the server judges its modality). */
+  async _presetsFor(info) {
+    try {
+      const res = await this.rpc.call('tf.presets', { volume: this.session.volumeId });
+      this.presetPicker.fill(res.presets || [], this.presetName, { modality: info.modality || null, volumeKey: this.session.volumeId });
+    } catch (e) {
+      this._error(e, 'Could not list the presets for this volume');
+    }
+  }
+
+  /** A TF file (volserve, ParaView, Slicer): tf.import reads it; its TF and render options go to the scene. */
+  async _loadTfFile(text, name) {
+    if (!this.session.live) throw new Error('no scene to apply the TF to yet');
+    const res = await this.rpc.call('tf.import', { text, volume: this.session.volumeId });
+    this.presetName = '';
+    this.presetPicker.show('');
+    this.tf = clone(res.tf);
+    this.tfEditor.setTF(this.tf);
+    const patch = { tf: res.tf };
+    if (res.render && Object.keys(res.render).length) {
+      patch.render = res.render;
+      this.render = mergeRender(this.render, clone(res.render));
+      this._showRender();
+    }
+    this._edit(patch);
+    const notes = (res.notes || []).length ? ` (${res.notes.join('; ')})` : '';
+    this.messages.show(`Loaded ${res.name || name} from a ${res.format} file${notes}.`, 'info', { timeoutMs: 8000 });
+  }
+
+  /** The scene's TF as a file (tf.export), downloaded. */
+  async _saveTf(format) {
+    if (!this.tf) throw new Error('no TF to save yet');
+    await this._settled();
+    const name = `${datasetName(this.dataset) || 'volume'}-${this.presetName || 'tf'}`;
+    const res = await this.rpc.call('tf.export', { tf: this.tf, format, volume: this.session.volumeId,
+      render: this.render, name });
+    const url = URL.createObjectURL(new Blob([res.text], { type: res.media_type }));
+    const a = document.createElement('a');
+    a.href = url;
+    a.download = res.filename;
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(url), 60000);
+    this.messages.show(`Saved the TF as ${res.filename}.`, 'info');
   }
 
   /** scene.update with one preset: the server expands its TF and render options and answers with them. */

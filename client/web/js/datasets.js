@@ -1,5 +1,4 @@
-// The dataset picker (files and synthetic kinds from volume.list) and the TF preset picker
-// (tf.presets), with the rule for which preset suits a volume.
+// The dataset picker (files and synthetic kinds from volume.list; the preset picker is presets.js).
 
 import { fmtBytes } from './stats.js';
 
@@ -81,42 +80,6 @@ export class DatasetPicker {
   }
 
   set busy(on) { this.sel.disabled = on || !this.sel.options.length; }
-}
-
-/** A preset suits a volume when it follows the value range, or the data spans most of its fixed domain. */
-export function presetFits(preset, info) {
-  const d = preset.tf && preset.tf.domain;
-  if (!d) return true;
-  const [lo, hi] = info.value_range || [0, 1];
-  const overlap = Math.min(hi, d[1]) - Math.max(lo, d[0]);
-  return overlap > 0.5 * (d[1] - d[0]) && overlap > 0.5 * (hi - lo);
-}
-
-export class PresetPicker {
-  /** @param {{onPick: (name: string) => void}} handlers */
-  constructor({ onPick }) {
-    this.sel = $('preset');
-    this.presets = [];
-    this.sel.addEventListener('change', (e) => { if (e.target.value) onPick(e.target.value); });
-  }
-
-  /** tf.presets' answer: [{name, description, tf, render?}]. */
-  fill(presets, current = '') {
-    this.presets = presets;
-    this.sel.replaceChildren(new Option('(custom)', ''), ...presets.map((p) => {
-      const o = new Option(p.name, p.name);
-      if (p.description) o.title = p.description;
-      return o;
-    }));
-    this.show(current);
-  }
-
-  show(name) { this.sel.value = name || ''; }
-
-  byName(name) { return this.presets.find((p) => p.name === name) || null; }
-
-  /** A preset with a fixed domain (e.g. Hounsfield units) that this volume's values span, if any. */
-  fitting(info) { return this.presets.find((p) => p.tf && p.tf.domain && presetFits(p, info)) || null; }
 }
 
 /** The one-line description of the open volume in the top bar. */
