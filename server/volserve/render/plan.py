@@ -81,6 +81,21 @@ class ProxySlices:
 
 
 @dataclass(frozen=True)
+class InstancedSplats:
+    """One 4-vertex triangle strip per record of buckets ``lo..hi`` (inclusive) of ``source``.
+
+    ``source`` is a node whose value has ``bucket_range(lo, hi) -> (first, count)`` (the
+    bucketed splats, splat/nodes.py); the pass binds it as a sampler too. GLSL 4.30 has no
+    gl_BaseInstance, so the frame loop sets ``uniform int u_instance_first`` and instance i
+    reads record ``u_instance_first + gl_InstanceID``.
+    """
+
+    source: Node
+    lo: int
+    hi: int
+
+
+@dataclass(frozen=True)
 class BlendState:
     """Fixed-function blending: factor names as in OpenGL, lower case (``one_minus_dst_alpha``)."""
 
@@ -105,9 +120,10 @@ class Pass:
     program: ProgramVariant
     resources: Mapping[str, Node] = field(default_factory=dict)
     uniforms: Mapping[str, Any] = field(default_factory=dict)
-    geometry: FullScreenTriangle | ProxySlices = FullScreenTriangle()
+    geometry: FullScreenTriangle | ProxySlices | InstancedSplats = FullScreenTriangle()
     blend: BlendState | None = None
     clear: tuple[float, float, float, float] | None = None   # clear the target first
+    target: Node | None = None   # a node whose value has ``.fbo`` (sheets, layers); None: the frame
 
     @property
     def defines(self) -> tuple[tuple[str, Any], ...]:
@@ -130,7 +146,7 @@ class Plan:
     def resources(self) -> frozenset[Node]:
         """Every node the passes bind, with their inputs (transitively): what the frame may build."""
         out: set[Node] = set()
-        todo = [n for p in self.passes for n in p.resources.values()]
+        todo = [n for p in self.passes for n in (*p.resources.values(), *((p.target,) if p.target else ()))]
         while todo:
             n = todo.pop()
             if n not in out:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..volume import Volume
 from .context import gl_context
-from .plan import FullScreenTriangle, Pass, Plan, ProxySlices, VolumeMeta, make_plan
+from .plan import FullScreenTriangle, InstancedSplats, Pass, Plan, ProxySlices, VolumeMeta, make_plan
 from .resources import DEFAULT_GPU_BYTES, DEFAULT_HOST_BYTES, BuildContext, ResourceCache
 from .scene import Scene
 from .shaders import expand
@@ -102,6 +102,10 @@ class Renderer:
         return np.ascontiguousarray(img[::-1])
 
     def _draw(self, p: Pass, sources: BuildContext, fbo: moderngl.Framebuffer) -> None:
+        if p.target is not None:   # an intermediate target (sheets, layers): the frame's scissor applies
+            frame, fbo = fbo, self.cache.get(p.target, sources).fbo
+            fbo.scissor = frame.scissor
+        fbo.use()
         compiled = self.cache.get(p.program, sources)
         binder = UniformBinder(compiled.program, p)
         for unit, (sampler, node) in enumerate(p.resources.items()):
@@ -124,6 +128,11 @@ class Renderer:
         elif isinstance(g, ProxySlices):
             if g.n > 0:
                 compiled.vao.render(moderngl.TRIANGLES, vertices=g.vertices_per_slice, instances=g.n)
+        elif isinstance(g, InstancedSplats):
+            first, count = self.cache.get(g.source, sources).bucket_range(g.lo, g.hi)
+            if count > 0:
+                compiled.program["u_instance_first"].value = first
+                compiled.vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=count)
         else:
             raise TypeError(f"pass {p.name!r}: unknown geometry {g!r}")
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
 from . import raycast, slicing
+from . import splat_axis, splat_layered, splat_view
 
 if TYPE_CHECKING:
     from ..plan import FrameRequest, Plan, VolumeMeta
@@ -22,10 +23,10 @@ class RendererEntry:
     description: str
     compositing: tuple[str, ...]          # the compositing forms it supports, default first
     plan: Callable[["Scene", "VolumeMeta", "FrameRequest"], "Plan"]
-
-    def to_json(self) -> dict:
     #: Sampling options beyond the step it implements ("preintegrated", "adaptive"); others are refused.
     features: tuple[str, ...] = ()
+
+    def to_json(self) -> dict:
         """As ``server.hello`` lists it."""
         return {"name": self.name, "description": self.description, "compositing": list(self.compositing)}
 
@@ -34,6 +35,9 @@ RENDERERS: dict[str, RendererEntry] = {
     e.name: e for e in (
         RendererEntry("raycast", raycast.DESCRIPTION, raycast.COMPOSITING, raycast.plan, raycast.FEATURES),
         RendererEntry("slicing", slicing.DESCRIPTION, slicing.COMPOSITING, slicing.plan),
+        RendererEntry("splat_axis", splat_axis.DESCRIPTION, splat_axis.COMPOSITING, splat_axis.plan),
+        RendererEntry("splat_view", splat_view.DESCRIPTION, splat_view.COMPOSITING, splat_view.plan),
+        RendererEntry("splat_layered", splat_layered.DESCRIPTION, splat_layered.COMPOSITING, splat_layered.plan),
     )
 }
 
