@@ -12,7 +12,9 @@ export class FrameStream {
    * @param {{viewer: import('./viewer.js').FrameViewer, stats: import('./stats.js').FrameStats,
    *          onDrawn: (header: object) => void, onError: (e: Error, context: string) => void}} deps
    */
-  constructor({ viewer, stats, onDrawn, onError }) {
+  constructor({ viewer, stats, onDrawn, onError, format = FRAME_FORMAT, quality = FRAME_QUALITY }) {
+    this.format = format;
+    this.quality = quality;
     this.viewer = viewer;
     this.stats = stats;
     this.onDrawn = onDrawn;
@@ -71,7 +73,7 @@ export class FrameStream {
     const { rpc } = this;
     this.viewer.fit();
     const { width, height } = this.viewer.size;
-    const res = await rpc.call('frames.subscribe', { scene: this.scene, width, height, format: FRAME_FORMAT, quality: FRAME_QUALITY });
+    const res = await rpc.call('frames.subscribe', { scene: this.scene, width, height, format: this.format, quality: this.quality });
     if (token !== this.token) {
       rpc.call('frames.unsubscribe', { subscription: res.subscription }).catch(() => {});
       return;
