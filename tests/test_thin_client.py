@@ -64,16 +64,6 @@ def test_server_modules_reexport_the_shared_classes() -> None:
     assert protocol.loads is pj.loads and protocol.dumps is pj.dumps
 
 
-def test_proto_method_table_is_the_servers() -> None:
-    """volserve_proto.jsonrpc.METHODS (names and schema refs) == the server's registry."""
-    from volserve.net.handlers import METHODS as server
-    from volserve_proto.jsonrpc import METHODS as proto
-
-    assert sorted(proto) == sorted(server)
-    for name, m in proto.items():
-        assert (m.params, m.result) == (server[name].params, server[name].result), name
-
-
 # -- slow: a fresh venv and the real server ------------------------------------------------
 
 def _free_port() -> int:

@@ -9,7 +9,7 @@ import pytest
 from volserve_proto import validation
 from volserve_proto.errors import (ERRORS_BY_CODE, InternalError, InvalidParams, LimitExceeded, ParseError, RpcError,
                                    UnknownId, from_wire)
-from volserve_proto.jsonrpc import METHODS, dumps, error_message, loads, notification_message, request_message
+from volserve_proto.jsonrpc import dumps, error_message, loads, notification_message, request_message
 
 
 @pytest.mark.parametrize("text,reason", [
@@ -55,15 +55,13 @@ def test_errors_round_trip_through_the_wire():
     assert isinstance(from_wire({"code": -32001, "message": ""}), UnknownId)
 
 
-def test_method_names_are_noun_verb():
-    assert "scene.render" in METHODS and "render" not in METHODS and "tf.sample" in METHODS
-    assert all(name.count(".") == 1 and name == m.name for name, m in METHODS.items())
-
-
 def test_validation_reports_the_servers_paths():
     assert validation.available(), "the dev venv has jsonschema and the checkout has proto/schemas"
+    # The table as server.hello lists it (capabilities.methods -> params references).
+    from volserve.net.handlers import METHODS
+    table = {name: spec.params for name, spec in METHODS.items()}
     ok = {"scene": "s-1", "width": 64, "height": 48}
-    assert validation.validate_params("scene.render", ok) is ok
+    assert validation.validate_params("scene.render", ok, table) is ok
     cases = [
         ({"scene": "s-1", "width": 64}, "/params/height"),                         # required: the missing key
         ({**ok, "colour": 1}, "/params/colour"),                                   # additionalProperties: the extra key
@@ -71,6 +69,6 @@ def test_validation_reports_the_servers_paths():
     ]
     for params, path in cases:
         with pytest.raises(InvalidParams) as e:
-            validation.validate_params("scene.render", params)
+            validation.validate_params("scene.render", params, table)
         assert e.value.path == path and e.value.message.startswith(path + ": ")
-    assert validation.validate_params("job.submit", {"anything": 1}) == {"anything": 1}   # unknown: the server decides
+    assert validation.validate_params("job.submit", {"anything": 1}, table) == {"anything": 1}   # unknown: the server decides

@@ -365,6 +365,9 @@ class AsyncClient:
                                "(a source checkout, or VOLSERVE_PROTO_DIR); use validate=None or False")
         self.validate = validate
         self.timeout = timeout
+        #: method -> params schema reference, from ``server.hello`` (the server's table: the
+        #: client keeps no copy of it); fetched on the first validated call.
+        self._params_schemas: dict[str, str] | None = None
         self._ids = itertools.count(1)
         self._pending: dict[Any, asyncio.Future] = {}
         self._request_frames: dict[Any, Frame] = {}
@@ -479,7 +482,7 @@ class AsyncClient:
     async def _request(self, method: str, params: dict | None = None, timeout: float | None = None) -> tuple[int, Any]:
         params = {} if params is None else params
         if self.validate:
-            validation.validate_params(method, params)
+            await self._validate(method, params)
         rid = next(self._ids)
         fut: asyncio.Future = asyncio.get_running_loop().create_future()
         self._pending[rid] = fut
@@ -502,8 +505,14 @@ class AsyncClient:
     async def notify(self, method: str, params: dict) -> None:
         """Send a notification (no id): the server handles it and never answers."""
         if self.validate:
-            validation.validate_params(method, params)
+            await self._validate(method, params)
         await self._ws.send(dumps(request_message(None, method, params)))
+
+    async def _validate(self, method: str, params: dict) -> None:
+        if self._params_schemas is None and method != "server.hello":
+            await self.hello()
+        if self._params_schemas is not None:
+            validation.validate_params(method, params, self._params_schemas)
 
     async def send_raw(self, message: str | bytes, timeout: float = 10.0) -> dict | None:
         """Send a message as is and return the server's reply (tests of invalid input).
@@ -539,6 +548,8 @@ class AsyncClient:
     # -- server ----------------------------------------------------------------------
     async def hello(self, client: str = "volserve_client") -> Hello:
         r = await self.call("server.hello", {"client": client})
+        methods = r["capabilities"].get("methods", {})
+        self._params_schemas = {name: m["params"] for name, m in methods.items()}
         return Hello(r["protocol"], r["server"], r["capabilities"])
 
     # -- volumes ---------------------------------------------------------------------

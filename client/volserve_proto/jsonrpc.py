@@ -1,4 +1,7 @@
-"""JSON-RPC 2.0 text messages of the volserve protocol: strict parsing, compact dumps, builders, method names.
+"""JSON-RPC 2.0 text messages of the volserve protocol: strict parsing, compact dumps, builders.
+
+The method table is the server's (``volserve.net.handlers.METHODS``); clients learn it from
+``server.hello`` (``capabilities.methods``) instead of keeping a copy.
 
 Sans-I/O and standard library only, so the thin client imports it without the server's stack.
 The server's dispatcher (``volserve.net.protocol``) parses with the same :func:`loads`, so a
@@ -9,53 +12,17 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from typing import Any
 
 from .errors import ParseError, RpcError
 
 __all__ = [
-    "JSONRPC", "RequestId", "Method", "METHODS", "loads", "dumps", "request_message",
+    "JSONRPC", "RequestId", "loads", "dumps", "request_message",
     "notification_message", "result_message", "error_message",
 ]
 
 JSONRPC = "2.0"
 RequestId = str | int | None
-
-
-@dataclass(frozen=True)
-class Method:
-    """One method of the protocol: ``noun.verb`` and its schema references (relative to
-    :data:`volserve_proto.schemas.BASE_URI`; the files are in ``proto/schemas``)."""
-
-    name: str
-    params: str
-    result: str
-
-
-#: The methods of protocol 1.0 (proto/README.md's table). The server registers a handler
-#: for each in ``volserve.net.handlers``; ``tests/test_thin_client.py`` fails when the two
-#: tables disagree on a name or a schema. Clients use the names; the schema references only
-#: serve the optional client-side validation (:mod:`.validation`).
-METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("server.hello", "server.json#/$defs/hello_params", "server.json#/$defs/hello_result"),
-    Method("volume.list", "volume.json#/$defs/list_params", "volume.json#/$defs/list_result"),
-    Method("volume.open", "volume.json#/$defs/open_params", "volume.json#/$defs/opened"),
-    Method("volume.upload", "volume.json#/$defs/upload_params", "volume.json#/$defs/upload_result"),
-    Method("volume.commit", "volume.json#/$defs/commit_params", "volume.json#/$defs/opened"),
-    Method("volume.info", "volume.json#/$defs/id_params", "volume.json#/$defs/info"),
-    Method("volume.close", "volume.json#/$defs/id_params", "volume.json#/$defs/close_result"),
-    Method("tf.presets", "scene.json#/$defs/presets_params", "scene.json#/$defs/presets_result"),
-    Method("tf.sample", "scene.json#/$defs/sample_params", "scene.json#/$defs/sample_result"),
-    Method("scene.create", "scene.json#/$defs/create_params", "scene.json#/$defs/scene_result"),
-    Method("scene.update", "scene.json#/$defs/update_params", "scene.json#/$defs/update_result"),
-    Method("scene.get", "scene.json#/$defs/id_params", "scene.json#/$defs/scene_result"),
-    Method("scene.delete", "scene.json#/$defs/id_params", "scene.json#/$defs/delete_result"),
-    Method("scene.render", "render.json#/$defs/params", "render.json#/$defs/result"),
-    Method("frames.subscribe", "frames.json#/$defs/subscribe_params", "frames.json#/$defs/subscribe_result"),
-    Method("frames.ack", "frames.json#/$defs/ack_params", "frames.json#/$defs/empty_result"),
-    Method("frames.unsubscribe", "frames.json#/$defs/unsubscribe_params", "frames.json#/$defs/empty_result"),
-)}
 
 
 # -- parsing -------------------------------------------------------------------------------

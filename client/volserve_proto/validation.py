@@ -13,11 +13,10 @@ jsonschema at module level.
 from __future__ import annotations
 
 import importlib.util
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Mapping
 
 from . import schemas
 from .errors import InvalidParams
-from .jsonrpc import METHODS
 
 if TYPE_CHECKING:
     from jsonschema import ValidationError
@@ -32,23 +31,25 @@ def available() -> bool:
     return any((schemas.proto_dir() / "schemas").glob("*.json"))
 
 
-def validate_params(method: str, params: Any) -> Any:
-    """Check ``params`` of a :data:`~.jsonrpc.METHODS` method against its schema; returns them unchanged.
+def validate_params(method: str, params: Any, params_schemas: Mapping[str, str]) -> Any:
+    """Check ``params`` of ``method`` against its schema; returns them unchanged.
 
-    A method this package does not know is left to the server (it may be newer than us).
+    ``params_schemas`` maps method names to params schema references: the server's method
+    table as ``server.hello`` lists it (``capabilities.methods``), so no copy of the table
+    lives here. A method it does not name is left to the server.
 
     Raises:
         InvalidParams: ``data.path`` is the first error by jsonschema's ``best_match``.
         RuntimeError: validation is not :func:`available` here.
     """
-    spec = METHODS.get(method)
-    if spec is None:
+    ref = params_schemas.get(method)
+    if ref is None:
         return params
     try:
         from jsonschema.exceptions import best_match
     except ImportError as e:
         raise RuntimeError(f"params validation needs jsonschema ({e}); connect with validate=False") from None
-    err = best_match(schemas.validator(spec.params).iter_errors(params))
+    err = best_match(schemas.validator(ref).iter_errors(params))
     if err is not None:
         raise InvalidParams(describe(err, "/params"), path=pointer(err, "/params"), reason=str(err.validator))
     return params
