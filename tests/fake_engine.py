@@ -77,6 +77,9 @@ class FakeEngine:
         self.dropped_scenes: list[str] = []
         self.dropped_volumes: list[str] = []
         self.described: list[str] = []
+        self.jobs: dict[str, float] = {}       # progressive stills in progress: seconds left
+        self.parts = 0
+        self.dropped_jobs: list[str] = []
 
     def info(self) -> dict:
         return {"renderer": "fake", "vendor": "volserve tests", "version": "0.0"}
@@ -99,7 +102,34 @@ class FakeEngine:
             scale = render.get("interactive", {}).get("scale", 0.5)
             w, h = max(1, int(w * scale)), max(1, int(h * scale))
         t0 = time.perf_counter()
-        time.sleep(self.base_s + self.sleep_per_mpix * w * h / 1e6)
+        cost = self.base_s + self.sleep_per_mpix * w * h / 1e6
+        part = req.get("part") if not req["interactive"] else None
+        preview: dict | None = None
+        if part is not None:
+            # A progressive still (render/stills.py): sleep one budget's worth per part until done.
+            job = str(part["job"])
+            if part.get("preview") and job not in self.jobs and cost > float(part["budget_ms"]) / 1e3:
+                # The real engine's preview (render/engine.py): a coarse frame first, the still after.
+                self.jobs[job] = cost
+                preview = {"preview": True, "lod": {"rung": 12},
+                           "part": {"job": job, "rows_done": 0, "rows": h, "done": False}}
+                w, h = max(1, w // 4), max(1, h // 4)
+                part = None
+        if part is not None:
+            job = str(part["job"])
+            left = self.jobs.get(job, cost)
+            spend = min(left, max(0.0, float(part["budget_ms"]) / 1e3))
+            time.sleep(spend)
+            self.parts += 1
+            if left - spend > 1e-9:
+                self.jobs[job] = left - spend
+                done_rows = int(h * (1 - (left - spend) / cost)) if cost > 0 else h
+                return {"width": w, "height": h, "format": req["format"],
+                        "part": {"job": job, "rows_done": done_rows, "rows": h, "done": False},
+                        "render_ms": round(spend * 1e3, 3), "readback_ms": 0.0, "encode_ms": 0.0}, b""
+            self.jobs.pop(job, None)
+        elif preview is None:
+            time.sleep(cost)
         colour = np.asarray(render.get("background", [0.25, 0.5, 0.75, 1.0]), dtype=np.float32)
         img = np.empty((h, w, 4), dtype=np.float32)
         img[...] = colour
@@ -115,7 +145,8 @@ class FakeEngine:
         self.scenes.add(req["scene_id"])
         self.volumes.add(req["volume"]["key"])
         header = {"width": w, "height": h, "format": fmt, "channels": 4, "dtype": dtype,
-                  "render_ms": round((t1 - t0) * 1e3, 3), "encode_ms": round((time.perf_counter() - t1) * 1e3, 3)}
+                  "render_ms": round((t1 - t0) * 1e3, 3), "readback_ms": 0.0,
+                  "encode_ms": round((time.perf_counter() - t1) * 1e3, 3), **(preview or {})}
         return header, payload
 
     def describe(self, volume: dict) -> dict:
@@ -140,10 +171,15 @@ class FakeEngine:
         self.volumes.discard(key)
         self.dropped_volumes.append(key)
 
+    def drop_job(self, job_id: str) -> bool:
+        self.dropped_jobs.append(job_id)
+        return self.jobs.pop(job_id, None) is not None
+
     def stats(self) -> dict:
         return {"renders": self.renders, "scenes": sorted(self.scenes), "volumes": sorted(self.volumes),
                 "dropped_scenes": list(self.dropped_scenes), "dropped_volumes": list(self.dropped_volumes),
-                "described": list(self.described), "pid": os.getpid()}
+                "described": list(self.described), "pid": os.getpid(), "parts": self.parts,
+                "jobs": sorted(self.jobs), "dropped_jobs": list(self.dropped_jobs)}
 
 
 class InlineBackend:
@@ -181,6 +217,9 @@ class InlineBackend:
 
     async def drop_volume(self, key: str) -> None:
         self.engine.drop_volume(key)
+
+    async def drop_job(self, job_id: str) -> None:
+        self.engine.drop_job(job_id)
 
     async def stats(self) -> dict:
         await asyncio.sleep(0)

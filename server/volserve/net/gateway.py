@@ -219,7 +219,9 @@ class Gateway:
         self.limits = config.limits
         self.web_root = Path(config.web_root or DEFAULT_WEB_ROOT).resolve()
         self.worker = RenderWorker(config.engine_factory, engine_kwargs(config), env=config.worker_env)
-        self.scheduler = FrameScheduler(self.worker.render)
+        target_s = config.limits.frame_time_target_ms / 1e3
+        self.scheduler = FrameScheduler(self.worker.render, part_s=target_s, target_s=target_s,
+                                        drop_job=self.worker.drop_job)
         self.services = Services(limits=config.limits, data_dir=Path(config.data_dir).resolve(),
                                  state_dir=Path(config.state_dir).resolve(), backend=self.worker,
                                  scheduler=self.scheduler, still_delay=config.still_delay,

@@ -84,6 +84,18 @@ class Limits:
     # typical stall (a few seconds) and than websockets' 20 s keepalive, short enough that a
     # non-reading client holds its memory for under a minute.
     send_stall_timeout_s: int = 30
+    # Samples one frame may take at most: pixels x (volume diagonal / world step + 2), the bound
+    # the renderers' loops run to (render/workload.py). 2^35 (3.4e10) holds a 4096^2 screenshot
+    # of a 512^3 volume at the default step 0.5 (3.0e10); one 2048^2 frame at step 1e-4 (1.8e13,
+    # issue 12 hole 4: 464 s of a shared worker) or step 1e-9 (which overflowed the shader's step
+    # count) is refused with -32002 at the field that asked for it. Stills run in parts
+    # (net/scheduler.py), so even a frame at the bound shares the worker fairly.
+    max_samples_per_frame: int = 2**35
+    # Frame-time target of interactive frames (ms): their image scale and step adapt to it
+    # (ParaView's LOD, render/workload.py), and each part of a still takes about this long, so a
+    # drag that starts while a still renders waits at most one part. 50 ms is 20 frames/s, the
+    # usual floor for a drag to feel direct.
+    frame_time_target_ms: int = 50
     # Lights per scene: Blinn-Phong sums over every light per shaded sample, so each costs
     # a few percent of a shaded frame; 8 is what the fixed-function era and VTK offer and
     # more than lighting design needs. More -> -32002 at /params/lights.

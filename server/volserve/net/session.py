@@ -32,6 +32,7 @@ from typing import Any, Awaitable, Callable, Protocol
 from jsonschema.exceptions import best_match
 
 from ..render.scene import Scene
+from ..render.workload import samples_bound
 from ..render.worker import EngineFailure, EngineValueError, RequestTimeout, WorkerCrashed, WorkerUnavailable
 from . import schemas
 from .bus import Bus
@@ -367,6 +368,23 @@ class Session:
             self.subscriptions.pop(sub)[0].close()
         del self.scenes[sid]
         self.services.background(self.services.backend.drop_scene(sid))
+
+    def frame_samples(self, scene_id: str, width: int, height: int, step: float | None = None) -> int:
+        """The samples bound of a full-quality frame of a scene (render/workload.py)."""
+        held = self.scenes[scene_id]
+        info = self.volumes[held.volume_id].loaded.info
+        return samples_bound(width, height, info["dims"], info["spacing"],
+                             held.scene.render.step if step is None else step)
+
+    def check_samples(self, scene_id: str, width: int, height: int, path: str, step: float | None = None) -> None:
+        """Refuse a frame above ``limits.max_samples_per_frame`` (-32002 at ``path``; issue 12, hole 4)."""
+        n = self.frame_samples(scene_id, width, height, step)
+        limit = self.limits.max_samples_per_frame
+        if n > limit:
+            st = self.scenes[scene_id].scene.render.step if step is None else step
+            raise LimitExceeded("max_samples_per_frame", n, limit, path=path, message=(
+                f"a {width}x{height} frame at render.step {st:g} takes up to {n} samples, more than "
+                f"max_samples_per_frame={limit}: use a coarser step or a smaller image"))
 
     def engine_request(self, scene_id: str, width: int, height: int, fmt: str, quality: int,
                        interactive: bool) -> dict:

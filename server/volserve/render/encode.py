@@ -28,7 +28,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 __all__ = [
-    "FORMATS", "EncodeError", "encode_frame", "decode_image", "write_image",
+    "FORMATS", "EncodeError", "encode_frame", "encode_srgb8", "decode_image", "write_image",
     "linear_to_srgb", "srgb_to_linear", "format_for_path",
 ]
 
@@ -166,6 +166,31 @@ def encode_frame(rgba: np.ndarray, fmt: str, quality: int = 90,
         pixels = _straight_srgb8(frame)
         spec = oiio.ImageSpec(w, h, 4, "uint8")
         # We already un-premultiplied; without this OpenImageIO would divide by alpha again.
+        spec.attribute("oiio:UnassociatedAlpha", 1)
+        spec.attribute("png:compressionLevel", PNG_COMPRESSION_LEVEL)
+    spec.attribute("oiio:ColorSpace", "sRGB")
+    return _encode_with_oiio(pixels, fmt, spec)
+
+
+def encode_srgb8(pixels: np.ndarray, fmt: str, quality: int = 90) -> bytes:
+    """Encode pixels that are already display-encoded (render/readback.py's GL pass) without a copy.
+
+    ``pixels``: (H, W, 3) uint8 sRGB for JPEG, (H, W, 4) uint8 sRGB with straight alpha for
+    PNG, rows top to bottom, C-contiguous (the read-back buffer itself).
+    """
+    if fmt not in ("jpeg", "png"):
+        raise EncodeError(f"encode_srgb8 writes jpeg or png, not {fmt!r}")
+    want = 3 if fmt == "jpeg" else 4
+    if pixels.dtype != np.uint8 or pixels.ndim != 3 or pixels.shape[2] != want:
+        raise EncodeError(f"{fmt} needs (H, W, {want}) uint8 pixels, got {pixels.shape} {pixels.dtype}")
+    q = int(quality)
+    if not 1 <= q <= 100:
+        raise EncodeError(f"quality must be in 1..100, got {quality!r}")
+    h, w = pixels.shape[:2]
+    spec = oiio.ImageSpec(w, h, want, "uint8")
+    if fmt == "jpeg":
+        spec.attribute("Compression", f"jpeg:{q}")
+    else:
         spec.attribute("oiio:UnassociatedAlpha", 1)
         spec.attribute("png:compressionLevel", PNG_COMPRESSION_LEVEL)
     spec.attribute("oiio:ColorSpace", "sRGB")

@@ -14,11 +14,17 @@ from pathlib import Path
 from ..volume import Volume
 from ..volume.loaded import LoadedVolumes
 from .context import gl_info
-from .encode import encode_frame
+from .encode import encode_frame, encode_srgb8
+from .readback import FrameBytes, RowReader
 from .renderer import Renderer
 from .resources import DEFAULT_GPU_BYTES, DEFAULT_HOST_BYTES
 from .scene import Scene
+from .stills import StillJobs
+from .workload import PREVIEW_RUNG, quality, rung_for, rung_of, samples_bound
 
+#: Seconds per volume sample assumed before the first frame measured it (llvmpipe on 2 cores does
+#: ~50-200 M samples/s, a GPU 10-100x more): decides whether a still needs a preview.
+PRIOR_S_PER_SAMPLE = 1e-8
 #: Volumes kept loaded in the worker; older ones are re-read from their spec on demand.
 MAX_VOLUMES = 4
 
@@ -47,11 +53,15 @@ class Engine:
     # describe (a file read and a histogram, no GL) in a lane of its own, so a slow or
     # stuck read does not hold up frames of volumes already loaded.
     concurrency = {"main": 1, "io": 1}
-    op_lanes = {"describe": "io"}
+    op_lanes = {"describe": "io", "probe": "io"}
 
     def __init__(self, gpu_cache_bytes: int = DEFAULT_GPU_BYTES, host_cache_bytes: int = DEFAULT_HOST_BYTES) -> None:
         self.renderer = Renderer(gpu_cache_bytes=gpu_cache_bytes, host_cache_bytes=host_cache_bytes)
         self.volumes = LoadedVolumes(MAX_VOLUMES)
+        self.stills = StillJobs()
+        #: seconds per volume sample of recent frames (render/stills.py sizes bands with it)
+        self.s_per_sample: float | None = None
+        self._builds_seen = 0
 
     def info(self) -> dict:
         return gl_info()
@@ -79,20 +89,124 @@ class Engine:
         return Scene.from_json(parts, versions=versions, max_lights=None)
 
     def render(self, req: dict) -> tuple[dict, bytes]:
+        """One frame, or one part of a progressive still when ``req`` has ``part = {job, budget_ms}``.
+
+        The header carries ``render_ms`` (passes), ``readback_ms`` (display-encoding pass and
+        read), ``encode_ms`` (codec), ``samples`` (the frame's samples bound, render/workload.py).
+        A part that did not finish the frame answers ``part = {job, rows_done, rows, done: false}``
+        and no payload (render/stills.py).
+        """
         t0 = time.perf_counter()
         vol = self.volume(req["volume"]["key"], req["volume"]["spec"])
         scene = self.scene(req["scene"], req["versions"])
-        img = self.renderer.render(scene, vol, int(req["width"]), int(req["height"]),
-                                   interactive=bool(req.get("interactive", False)))
-        t1 = time.perf_counter()
         fmt = req.get("format", "jpeg")
-        payload = encode_frame(img, fmt, quality=int(req.get("quality", 90)))
+        width, height = int(req["width"]), int(req["height"])
+        interactive = bool(req.get("interactive", False))
+        part = req.get("part")
+        if part is not None and not interactive:
+            return self._render_part(req, part, vol, scene, fmt, width, height, t0)
+        out = self.renderer.render(scene, vol, width, height, interactive=interactive,
+                                   read=RowReader(self.renderer, fmt))
+        step = scene.render.for_quality(interactive).step
+        samples = samples_bound(out.width, out.height, vol.dims, vol.spacing, step)
+        self._learn(samples, out.render_s)
+        return self._encode(out, fmt, int(req.get("quality", 90)), samples, time.perf_counter() - t0 - out.render_s
+                            - out.readback_s)
+
+    def _render_part(self, req: dict, part: dict, vol: Volume, scene: Scene, fmt: str, width: int, height: int,
+                     t0: float) -> tuple[dict, bytes]:
+        budget = max(0.001, float(part.get("budget_ms", 50.0)) / 1e3)
+        job = self.stills.get(str(part["job"]), fmt, width, height)
+        job.parts += 1
+        step = scene.render.step
+        per_row = samples_bound(width, 1, vol.dims, vol.spacing, step)
+        if part.get("preview") and job.next_row == 0 and job.parts == 1:
+            full = (self.s_per_sample or PRIOR_S_PER_SAMPLE) * per_row * height
+            if full > budget:
+                return self._preview(req, job, vol, scene, fmt, width, height, budget, full, t0)
+        while not job.done:
+            elapsed = time.perf_counter() - t0
+            rows = job.next_rows(budget - elapsed, self.s_per_sample, per_row)
+            tb = time.perf_counter()
+            before = job.out.render_s
+            self.renderer.render(scene, vol, width, height, rows=rows, read=RowReader(self.renderer, fmt, rows, job.out))
+            job.advance(rows, time.perf_counter() - tb)
+            self._learn(per_row * (rows[1] - rows[0]), job.out.render_s - before)
+            left = budget - (time.perf_counter() - t0)
+            if job.done or job.row_s is None or left < job.row_s * max(1, job.last_rows) * 0.5:
+                break
+        if not job.done:
+            return {"width": width, "height": height, "format": fmt,
+                    "part": {"job": job.id, "rows_done": job.next_row, "rows": height, "done": False},
+                    "render_ms": round(job.out.render_s * 1e3, 3), "readback_ms": round(job.out.readback_s * 1e3, 3),
+                    "encode_ms": 0.0}, b""
+        self.stills.drop(job.id)
+        header, payload = self._encode(job.out, fmt, int(req.get("quality", 90)),
+                                       samples_bound(width, height, vol.dims, vol.spacing, step), 0.0)
+        header["part"] = {"job": job.id, "rows_done": height, "rows": height, "done": True, "parts": job.parts,
+                          "bands": job.bands}
+        return header, payload
+
+    def _preview(self, req: dict, job, vol: Volume, scene: Scene, fmt: str, width: int, height: int,
+                 budget: float, full: float | None, t0: float) -> tuple[dict, bytes]:
+        """A still's first part when the still will not fit it: a coarse frame at once (render/stills.py)."""
+        own = scene.render.interactive
+        base = rung_of(own.scale, max(own.step, scene.render.step), scene.render.step)
+        rung = max(base, PREVIEW_RUNG if self.s_per_sample is None else rung_for(0.5 * budget / full))
+        parts = req["scene"]
+        if rung > base:
+            q = quality(rung)
+            render = dict(parts.get("render", {}))
+            render["interactive"] = {**render.get("interactive", {}), "scale": q.scale,
+                                     "step": min(64.0, scene.render.step * q.step_ratio)}
+            scene = self.scene({**parts, "render": render}, req["versions"])
+        out = self.renderer.render(scene, vol, width, height, interactive=True, read=RowReader(self.renderer, fmt))
+        samples = samples_bound(out.width, out.height, vol.dims, vol.spacing, scene.render.for_quality(True).step)
+        self._learn(samples, out.render_s)
+        header, payload = self._encode(out, fmt, int(req.get("quality", 90)), samples,
+                                       time.perf_counter() - t0 - out.render_s - out.readback_s)
+        header.update(preview=True, lod={"rung": rung},
+                      part={"job": job.id, "rows_done": 0, "rows": height, "done": False})
+        return header, payload
+
+    def _encode(self, out: FrameBytes, fmt: str, quality: int, samples: int, other_s: float) -> tuple[dict, bytes]:
+        t1 = time.perf_counter()
+        if fmt in ("jpeg", "png"):
+            payload = encode_srgb8(out.array(), fmt, quality=quality)
+        else:
+            payload = encode_frame(out.array(), fmt, quality=quality)
         t2 = time.perf_counter()
-        header = {"width": img.shape[1], "height": img.shape[0], "format": fmt,
+        header = {"width": out.width, "height": out.height, "format": fmt,
                   "channels": 3 if fmt == "jpeg" else 4,
                   "dtype": "float32" if fmt == "raw" else ("float16" if fmt == "exr" else "uint8"),
-                  "render_ms": round((t1 - t0) * 1e3, 3), "encode_ms": round((t2 - t1) * 1e3, 3)}
+                  "render_ms": round((out.render_s + max(other_s, 0.0)) * 1e3, 3),
+                  "readback_ms": round(out.readback_s * 1e3, 3), "encode_ms": round((t2 - t1) * 1e3, 3),
+                  "samples": samples}
         return header, payload
+
+    def _learn(self, samples: int, seconds: float) -> None:
+        """Seconds per sample, a moving average over frames and bands (sizes the first band of a still).
+
+        Frames that built resources (a program compiled, a volume uploaded) are left out: their
+        time says nothing about the next frame's."""
+        builds = sum(self.renderer.cache.builds.values())
+        fresh, self._builds_seen = builds != self._builds_seen, builds
+        if samples <= 0 or seconds <= 0 or fresh:
+            return
+        rate = seconds / samples
+        self.s_per_sample = rate if self.s_per_sample is None else 0.7 * self.s_per_sample + 0.3 * rate
+
+    def drop_job(self, job_id: str) -> bool:
+        """Forget a progressive still the gateway abandoned (new input, or its requester left)."""
+        return self.stills.drop(job_id)
+
+    def probe(self, req: dict) -> dict:
+        """``volume.probe``: values under world points (volume/probe.py), io lane (numpy, no GL)."""
+        from ..volume.description import read_errors
+        from ..volume.probe import probe
+        with read_errors():
+            vol, _ = self.volumes.get(req["volume"]["key"], lambda: load_volume(req["volume"]["spec"]), evict=False)
+        return probe(vol, req["points"], req.get("interpolation", "linear"))
 
     def drop_scene(self, scene_id: str) -> None:
         """Nothing is held per scene (resources are keyed by versions and age out by LRU)."""
@@ -103,4 +217,4 @@ class Engine:
             self.renderer.cache.drop_volume(vol.version)
 
     def stats(self) -> dict:
-        return self.renderer.stats()
+        return {**self.renderer.stats(), "stills": self.stills.stats()}

@@ -78,25 +78,42 @@ class Renderer:
         self.frames = 0
 
     def render(self, scene: Scene, volume: Volume, width: int, height: int, interactive: bool = False,
-               floor: bool = False) -> np.ndarray:
+               floor: bool = False, rows: tuple[int, int] | None = None, read: Any = None) -> Any:
         """One frame, (H', W', 4) float32 premultiplied RGBA, row 0 at the top.
 
         Interactive frames come back at ``render.interactive.scale`` of the requested size.
+        ``rows`` and ``read``: see :meth:`run`.
         """
         plan = make_plan(scene, VolumeMeta.of(volume), width, height, interactive=interactive, floor=floor)
         sources = BuildContext(self.ctx, volumes={volume.version: volume}, tfs={scene.versions["tf"]: scene.tf})
-        return self.run(plan, sources)
+        return self.run(plan, sources, rows=rows, read=read)
 
-    def run(self, plan: Plan, sources: BuildContext) -> np.ndarray:
+    def run(self, plan: Plan, sources: BuildContext, rows: tuple[int, int] | None = None, read: Any = None) -> Any:
+        """Draw the plan's passes; return the float frame, or what ``read(target, sources, plan)`` returns.
+
+        ``rows`` = image rows [y0, y1) (top to bottom) limits drawing to them by a scissor: the
+        pixels are the whole frame's (progressive stills, render/stills.py). ``read`` replaces the
+        float read-back (render/readback.py: the 8-bit sRGB pass and a read into the frame's bytes).
+        """
         with self.cache.frame():
             target = self.cache.get(plan.target, sources)
             fbo = target.fbo
+            fbo.scissor = None if rows is None else (0, plan.height - rows[1], plan.width, rows[1] - rows[0])
             fbo.use()
             fbo.viewport = (0, 0, plan.width, plan.height)
-            for p in plan.passes:
-                self._draw(p, sources, fbo)
-            data = fbo.read(components=4, dtype="f4")
+            try:
+                for p in plan.passes:
+                    self._draw(p, sources, fbo)
+                if read is not None:
+                    out = read(target, sources, plan)
+                else:
+                    data = fbo.read(components=4, dtype="f4")
+            finally:
+                fbo.scissor = None
         self.ctx.disable(moderngl.BLEND)
+        if read is not None:
+            self.frames += 1
+            return out
         self.frames += 1
         img = np.frombuffer(data, dtype=np.float32).reshape(plan.height, plan.width, 4)
         return np.ascontiguousarray(img[::-1])

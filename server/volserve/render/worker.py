@@ -146,6 +146,10 @@ class RenderWorker:
     async def drop_volume(self, key: str) -> None:
         await self._best_effort("drop_volume", key)
 
+    async def drop_job(self, job_id: str) -> None:
+        """Let the engine free a progressive still the scheduler abandoned (render/stills.py)."""
+        await self._best_effort("drop_job", job_id)
+
     async def stats(self) -> dict:
         return await self.supervisor.call("stats")
 

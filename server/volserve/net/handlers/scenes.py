@@ -66,13 +66,34 @@ async def scene_create(session: Session, params: dict) -> dict:
                                 max_lights=session.limits.max_lights)
     held = HeldScene(new_id("s"), vol.id, scene)
     session.scenes[held.id] = held
+    try:
+        _check_samples(session, held)
+    except LimitExceeded:
+        del session.scenes[held.id]
+        raise
     return _result(held)
+
+
+def _check_samples(session: Session, held: HeldScene, step: float | None = None) -> None:
+    """The scene's step must let its frames fit limits.max_samples_per_frame (issue 12, hole 4):
+    one pixel's ray at least, and every stream subscribed to it at its size."""
+    path = "/params/render/step"
+    session.check_samples(held.id, 1, 1, path=path, step=step)
+    for stream, sid in session.subscriptions.values():
+        if sid == held.id:
+            session.check_samples(held.id, stream.width, stream.height, path=path, step=step)
 
 
 @method("scene.update", params="scene.json#/$defs/update_params", result="scene.json#/$defs/update_result")
 async def scene_update(session: Session, params: dict) -> dict:
     held = session.scene(params["id"], "/params/id")
     with scene_errors():
+        if "render" in params or "preset" in params:
+            # The new step must keep the scene's frames within max_samples_per_frame: check it on a
+            # copy, so a refused update changes nothing (not even a version).
+            trial = copy.deepcopy(held.scene)
+            trial.update(_parts(params))
+            _check_samples(session, held, step=trial.render.step)
         changed_set = held.scene.update(_parts(params))  # atomic: a bad update changes nothing
     changed = [p for p in PARTS if p in changed_set]
     now = session.services.scheduler.clock.now()
@@ -113,6 +134,7 @@ async def scene_delete(session: Session, params: dict) -> dict:
 async def scene_render(session: Session, params: dict) -> dict:
     """One still; its binary frame (header ``request`` = this call's id) goes out before the result."""
     held = session.scene(params["scene"], "/params/scene")
+    session.check_samples(held.id, int(params["width"]), int(params["height"]), path="/params/width")
     fmt = params.get("format", "jpeg")
     # Built now, before the first await: the still shows the scene as it was when asked for.
     request = session.engine_request(held.id, int(params["width"]), int(params["height"]), fmt,
@@ -131,4 +153,5 @@ async def scene_render(session: Session, params: dict) -> dict:
                             "version": version, "quality": "still", **header}, payload)
     return {"seq": seq, "width": header["width"], "height": header["height"], "format": header["format"],
             "bytes": len(payload), "render_ms": header["render_ms"], "encode_ms": header["encode_ms"],
+            **({"readback_ms": header["readback_ms"]} if "readback_ms" in header else {}),
             "version": version}

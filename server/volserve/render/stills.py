@@ -1,0 +1,143 @@
+"""Progressive stills in the worker: a big frame drawn band by band, a slice of time per request.
+
+Issue 11 item 1 / issue 12 holes 4-5: one 4096² still held the single GL thread for tens of
+seconds, so a drag that started meanwhile got no frame, and three clients looping stills
+starved a fourth's stream. Now the gateway's scheduler (net/scheduler.py) sends a still as
+a sequence of *parts*: each is the full render request plus ``part = {job, budget_ms}``;
+the engine draws as many bands (rows ``[y0, y1)``, by a scissor: the pixels equal the
+whole frame's) as fit in ``budget_ms`` into the job's frame buffer and answers with the
+progress. Between parts the scheduler serves other sessions' frames. The last part
+encodes the frame.
+
+A job lives in :class:`StillJobs` (bounded by count and bytes, least recently used out).
+A job the table lost (evicted, or the worker restarted) simply starts again from row 0 on
+its next part: every part carries the whole request, so nothing else is needed. The
+gateway drops a job it abandons (new input, requester gone) with the ``drop_job`` op.
+
+Band height comes from the time the previous band of the job took per row (the first
+band from the engine's throughput over past frames, in seconds per sample), so a band
+lands near the budget whatever the volume, the TF or the machine. No GL here.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+from .readback import FrameBytes
+
+#: Jobs a worker keeps at once: a few sessions' stills interleave; more are re-started on demand.
+MAX_JOBS = 8
+#: Bytes of partial frames kept (4096² JPEG is 48 MiB, PNG 64 MiB, raw 256 MiB).
+MAX_JOB_BYTES = 768 << 20
+#: The first band of a job with no throughput estimate: this fraction of the frame.
+FIRST_BAND_FRACTION = 1 / 32
+#: A band grows at most this much over the previous one (per-row cost varies across the image).
+MAX_GROWTH = 4.0
+
+
+@dataclass
+class StillJob:
+    id: str
+    fmt: str
+    width: int
+    height: int
+    out: FrameBytes = field(init=False)
+    next_row: int = 0
+    parts: int = 0
+    bands: int = 0
+    #: seconds per row of the last band (None: no band yet)
+    row_s: float | None = None
+    last_rows: int = 0
+    started: float = field(default_factory=time.perf_counter)
+
+    def __post_init__(self) -> None:
+        self.out = FrameBytes(self.fmt, self.width, self.height)
+
+    @property
+    def done(self) -> bool:
+        return self.next_row >= self.height
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.out.data)
+
+    def next_rows(self, budget_s: float, s_per_sample: float | None, samples_per_row: float) -> tuple[int, int]:
+        """The next band ``[y0, y1)``: as many rows as ``budget_s`` should take (at least one)."""
+        if self.row_s is not None and self.row_s > 0:
+            rows = budget_s / self.row_s
+            rows = min(rows, max(1, self.last_rows) * MAX_GROWTH)
+        elif s_per_sample:
+            rows = budget_s / max(s_per_sample * samples_per_row, 1e-9)
+        else:
+            rows = self.height * FIRST_BAND_FRACTION
+        n = max(1, min(self.height - self.next_row, int(math.floor(rows))))
+        return self.next_row, self.next_row + n
+
+    def advance(self, rows: tuple[int, int], seconds: float) -> None:
+        y0, y1 = rows
+        self.next_row = y1
+        self.bands += 1
+        self.last_rows = y1 - y0
+        self.row_s = seconds / max(1, y1 - y0)
+
+
+class StillJobs:
+    """The worker's partial stills by job id: bounded by count and bytes, least recently used evicted."""
+
+    def __init__(self, max_jobs: int = MAX_JOBS, max_bytes: int = MAX_JOB_BYTES) -> None:
+        self.max_jobs = max_jobs
+        self.max_bytes = max_bytes
+        self._jobs: OrderedDict[str, StillJob] = OrderedDict()
+        #: jobs evicted before they finished (their next part starts again), for stats and tests
+        self.evicted = 0
+        self.restarted = 0
+        # Ids of jobs started recently, to count restarts of lost jobs; bounded.
+        self._seen: OrderedDict[str, None] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._jobs)
+
+    def __contains__(self, job_id: str) -> bool:
+        return job_id in self._jobs
+
+    @property
+    def nbytes(self) -> int:
+        return sum(j.nbytes for j in self._jobs.values())
+
+    def get(self, job_id: str, fmt: str, width: int, height: int) -> StillJob:
+        """The job's state, made (or made again, if the size or format changed) as needed."""
+        job = self._jobs.get(job_id)
+        if job is not None and (job.fmt, job.width, job.height) == (fmt, width, height):
+            self._jobs.move_to_end(job_id)
+            return job
+        if job is None and job_id in self._seen:
+            self.restarted += 1
+        job = StillJob(job_id, fmt, width, height)
+        self._jobs[job_id] = job
+        self._seen[job_id] = None
+        while len(self._seen) > 4 * self.max_jobs:
+            self._seen.popitem(last=False)
+        self._evict(keep=job_id)
+        return job
+
+    def drop(self, job_id: str) -> bool:
+        self._seen.pop(job_id, None)
+        return self._jobs.pop(job_id, None) is not None
+
+    def _evict(self, keep: str) -> None:
+        while len(self._jobs) > self.max_jobs or (self.nbytes > self.max_bytes and len(self._jobs) > 1):
+            oldest = next(iter(self._jobs))
+            if oldest == keep:
+                break
+            del self._jobs[oldest]
+            self.evicted += 1
+
+    def stats(self) -> dict:
+        return {"jobs": len(self._jobs), "job_bytes": self.nbytes, "evicted": self.evicted,
+                "restarted": self.restarted}
+
+
+__all__ = ["MAX_JOBS", "MAX_JOB_BYTES", "StillJob", "StillJobs"]
