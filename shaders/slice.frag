@@ -8,8 +8,9 @@
 // pixel is background. SLAB: u_slab_samples samples at the midpoints of equal parts of
 // p + [-u_slab_half, u_slab_half] * normal, those inside the box reduced by the compositing form.
 // NEAREST snaps the texture coordinate to its texel's centre, so the linear filter returns
-// that voxel exactly. The value (texel units) becomes grey by include/window.glsl and colour
-// by the colormap texture u_cmap (256 entries, entry i at position i/255), or with
+// that voxel exactly. The value (texel units) becomes display grey by include/window.glsl and
+// colour by the colormap texture u_cmap (256 sRGB entries, entry i at position i/255), turned
+// into linear light (display_linear), or with
 // CLASSIFY_TF (r, g, b, 1 - exp(-tau D0)) from the scene's TF (include/lut.glsl). Opaque
 // inside the box: premultiplied, composited over u_background.
 
@@ -95,7 +96,7 @@ void main() {
     vec4 res = vec4(c.rgb * a, a);
 #else
     float g = window_grey(s);
-    vec4 res = vec4(texture(u_cmap, vec2((g * 255.0 + 0.5) / 256.0, 0.5)).rgb, 1.0);
+    vec4 res = vec4(display_linear(texture(u_cmap, vec2((g * 255.0 + 0.5) / 256.0, 0.5)).rgb), 1.0);
 #endif
     frag = res + (1.0 - res.a) * u_background;
 }

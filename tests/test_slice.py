@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from volserve.render.camera import Camera
+from volserve.render.encode import linear_to_srgb
 from volserve.render.options import OptionsError, RenderOptions
 from volserve.render.plan import VolumeMeta, make_plan
 from volserve.render.reference import render_reference, trilinear
@@ -48,7 +49,9 @@ def slice_scene(camera: Camera, **render) -> Scene:
 
 
 def grey_of(img: np.ndarray) -> np.ndarray:
-    return img[..., 0].astype(np.float64)
+    """The display grey level (0..1) of a linear frame: what its 8-bit sRGB encoding shows / 255.
+    Windows give display values (a VOI LUT's output), stored as linear light (render/window.py)."""
+    return linear_to_srgb(img[..., 0].astype(np.float64))
 
 
 def window_y(v, c, w):
@@ -98,7 +101,7 @@ def test_oblique_plane_matches_trilinear_numpy(renderer, interpolation) -> None:
     if interpolation == "nearest":
         xi = np.clip(np.floor(xi + 0.5), 0, np.array(v.dims) - 1)
     val = trilinear(DATA.astype(np.float64), xi)
-    expect = np.where(inside, window_y(val, c, w), 0.2).reshape(H, W)
+    expect = np.where(inside, window_y(val, c, w), linear_to_srgb(np.array(0.2))).reshape(H, W)
     got = grey_of(img)
     assert inside.mean() > 0.3
     # Nearest: a hit point within float rounding of a voxel boundary may take the neighbour.
@@ -142,8 +145,9 @@ def test_colormap_applies_to_the_windowed_value(renderer, name) -> None:
     ramp = colormap(name)
     exact = ramp(y)
     tabled = np.stack([np.interp(y * 255, np.arange(256), ramp(np.linspace(0, 1, 256))[:, k]) for k in range(3)], -1)
-    assert np.abs(img[..., :3] - tabled).max() < 1e-4
-    assert np.abs(img[..., :3] - exact).max() < 0.02
+    shown = linear_to_srgb(img[..., :3].astype(np.float64))   # colormaps are display colours
+    assert np.abs(shown - tabled).max() < 1e-4
+    assert np.abs(shown - exact).max() < 0.02
 
 
 def test_auto_window_is_the_value_range_and_tf_mode_classifies(renderer) -> None:
@@ -267,7 +271,7 @@ def test_minip_of_constant_background_is_grey_not_black(renderer) -> None:
     img = renderer.render(projection_scene(v, "minip"), v, 32, 32)
     covered = img[..., 3] > 0.5
     assert covered.mean() > 0.2
-    np.testing.assert_allclose(img[..., 0][covered], 0.5, atol=1e-3)
+    np.testing.assert_allclose(grey_of(img)[covered], 0.5, atol=1e-3)
 
 
 def test_projection_window_modes(renderer) -> None:

@@ -1,7 +1,8 @@
 """Windows: data value → grey for slices and projections, and the automatic window of projections.
 
 A window (center c, width w, data units) maps a value v to y = clamp((v − c)/w + 0.5, 0, 1)
-(render/slice_options.py). Shaders see it in texel units s (v = A s + B, the texture's
+(render/slice_options.py), a display grey level: frames hold linear light, so the shaders
+store display_linear(y) and the frame's 8-bit sRGB encoding shows round(255 y). Shaders see it in texel units s (v = A s + B, the texture's
 value mapping) as y = clamp((s − s_c) k + 0.5, 0, 1) with s_c = (c − B)/A, k = A/w (the
 difference first, as include/lut.glsl does: no large terms that cancel in float32).
 
@@ -167,8 +168,15 @@ def projection_window_of(volume, compositing: str, crop=None) -> Window:
 
 
 def grey(values, window: Window):
-    """The window applied to data values (numpy): the float64 counterpart of include/window.glsl."""
+    """The window applied to data values (numpy): display grey, as include/window.glsl's window_grey."""
     return np.clip((np.asarray(values, dtype=np.float64) - window.center) / window.width + 0.5, 0.0, 1.0)
+
+
+def display_linear(y):
+    """Display (sRGB-encoded) values -> linear light, include/window.glsl's display_linear: a frame
+    holding it shows grey level round(255 y) once encoded to 8-bit sRGB (render/encode.py)."""
+    y = np.clip(np.asarray(y, dtype=np.float64), 0.0, 1.0)
+    return np.where(y > 0.04045, ((y + 0.055) / 1.055) ** 2.4, y / 12.92)
 
 
 #: Window/level presets in Hounsfield units (the common radiology settings), offered for CT in HU
