@@ -43,7 +43,8 @@ def render_vtk(data: np.ndarray, spacing: tuple, rgba: np.ndarray, xs: np.ndarra
     img.SetDimensions(nx, ny, nz)
     img.SetSpacing(*spacing)
     img.SetOrigin(*(-(np.array([nx, ny, nz]) - 1) / 2 * np.array(spacing)))
-    arr = numpy_support.numpy_to_vtk(np.ascontiguousarray(data).ravel(), deep=True)
+    # numpy_to_vtk copies the bytes as they are: big-endian data (cthead) must be native first.
+    arr = numpy_support.numpy_to_vtk(np.ascontiguousarray(data, dtype=data.dtype.newbyteorder("=")).ravel(), deep=True)
     img.GetPointData().SetScalars(arr)
 
     color, opacity = vtkColorTransferFunction(), vtkPiecewiseFunction()
