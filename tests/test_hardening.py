@@ -341,8 +341,8 @@ def test_deep_nesting_is_an_error_not_a_closed_connection(server, where):
     """On main one window of depths (~970 here: where validation's repr overflows the stack) closed
     the connection with 1011; the window moves with the stack depth, so sweep across it."""
     c = RawClient(server.port)
-    # -32700 only where json.loads itself gives up (about 1000 levels, a parse error)
-    codes = {"id": (-32600, -32700), "params": (-32602, -32700), "binary": (-32602, -32700)}[where]
+    # Never -32700: past the parser's ~1000 levels the text is still JSON, just too deep (-32600, id unknown)
+    codes = {"id": (-32600,), "params": (-32602, -32600), "binary": (-32602,)}[where]
     for depth in [33, 100, 500, *range(900, 1001, 2), 5000]:
         inner = "[" * depth + "]" * depth
         if where == "binary":

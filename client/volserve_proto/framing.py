@@ -49,7 +49,9 @@ def unpack_binary(data: bytes | bytearray | memoryview) -> tuple[dict[str, Any],
     try:
         header = json.loads(bytes(buf[_LEN.size:end]).decode("utf-8"),
                             parse_constant=_reject_constant)
-    except (UnicodeDecodeError, ValueError, RecursionError) as e:
+    except RecursionError:
+        raise ParseError("binary header nests too deeply", {"reason": "depth"}) from None
+    except (UnicodeDecodeError, ValueError) as e:
         raise ParseError(f"binary header is not UTF-8 JSON: {e}", {"reason": "header syntax"}) from None
     if not isinstance(header, dict):
         raise ParseError("binary header must be a JSON object", {"reason": "header type"})

@@ -15,6 +15,10 @@ from pathlib import Path
 _CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
 
 
+#: The conversion letter of each %-placeholder that takes an argument (``%%`` takes none).
+_CONVERSION = re.compile(r"%(?:\([^)]*\))?[-#0 +]*(?:\*|\d+)?(?:\.(?:\*|\d+))?[hlL]?([diouxXeEfFgGcrsa])")
+
+
 def _escape_control(text: str) -> str:
     return _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
 
@@ -30,8 +34,11 @@ class SafeFormatter(logging.Formatter):
     def format(self, record: logging.LogRecord) -> str:
         if record.args:
             args = record.args if isinstance(record.args, tuple) else (record.args,)
-            escaped = tuple(_escape_control(a) if isinstance(a, str) else
-                            (_escape_control(str(a)) if isinstance(a, BaseException) else a) for a in args)
+            # %r and %a escape control characters themselves; escaping first would double the backslashes.
+            kinds = _CONVERSION.findall(record.msg) if isinstance(record.msg, str) and isinstance(record.args, tuple) else []
+            escaped = tuple(a if i < len(kinds) and kinds[i] in "ra" else
+                            _escape_control(a) if isinstance(a, str) else
+                            (_escape_control(str(a)) if isinstance(a, BaseException) else a) for i, a in enumerate(args))
             record = logging.makeLogRecord({**record.__dict__, "args": escaped if isinstance(record.args, tuple)
                                             else escaped[0]})
         elif isinstance(record.msg, str) and _CONTROL.search(record.msg.rstrip("\n")):

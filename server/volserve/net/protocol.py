@@ -175,7 +175,15 @@ def parse_message(text: str | bytes, table: Mapping[str, MethodSpec]) -> Request
         ParseError, InvalidRequest, MethodNotFound: with ``request_id`` set when the id
         could be read, so the reply can echo it.
     """
-    obj = loads(text)
+    try:
+        obj = loads(text)
+    except ParseError as e:
+        if e.data.get("reason") != "depth":
+            raise
+        # Valid JSON the parser's recursion cannot hold (~1000 levels): still well-formed text, so
+        # not a parse error (-32700) but a request we refuse (issue 12, hole 9); its id is unreadable.
+        raise InvalidRequest(f"the message nests deeper than {MAX_JSON_DEPTH} levels", path="",
+                             reason="depth") from None
     if isinstance(obj, list):
         raise InvalidRequest("batches are not supported: send one request per message", path="")
     if not isinstance(obj, dict):

@@ -265,7 +265,14 @@ class Session:
         """A binary message: an upload chunk. Problems are answered as errors with id null."""
         from .handlers.volumes import upload_chunk  # the handler modules import this one
         try:
-            header, payload = unpack_binary(data)
+            try:
+                header, payload = unpack_binary(data)
+            except RpcError as e:
+                if e.data.get("reason") != "depth":
+                    raise
+                # Too deep for the parser (~1000 levels): answered as the shallower depth error below.
+                raise InvalidParams(f"binary upload header nests deeper than {MAX_JSON_DEPTH} levels",
+                                    path="", reason="depth") from None
             if json_depth(header) > MAX_JSON_DEPTH:  # before the validator recurses into it (issue 12)
                 raise InvalidParams(f"binary upload header nests deeper than {MAX_JSON_DEPTH} levels",
                                     path="", reason="depth")

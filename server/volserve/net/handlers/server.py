@@ -88,6 +88,7 @@ def _first_line(doc: str | None) -> str:
 @method("server.hello", params="server.json#/$defs/hello_params", result="server.json#/$defs/hello_result")
 async def hello(session: Session, params: dict) -> dict:
     if params.get("client"):
-        log.info("session %s (%s): client %s", session.id, session.peer, params["client"])
+        # %r: the name is the client's text; its repr cannot start a new log line under any formatter.
+        log.info("session %s (%s): client %r", session.id, session.peer, params["client"])
     return {"protocol": PROTOCOL_VERSION, "server": f"volserve {__version__}",
             "capabilities": capabilities(session.services)}
