@@ -151,7 +151,7 @@ void main() {
 #endif
 #if defined(WINDOW) || defined(WINDOW_AUTO)
     float g = window_grey(v);   // render.window: the projection windowed to grey (render/window.py)
-    vec4 res = vec4(g, g, g, 1.0);
+    vec4 res = vec4(display_linear(vec3(g)), 1.0);
 #else
     vec4 c = lut(v);
     float a = 1.0 - exp(-c.a);  // back to the TF opacity of one reference step

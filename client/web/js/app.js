@@ -24,6 +24,8 @@ import { DatasetPicker, datasetKey, datasetName, showVolumeInfo } from './datase
 import { PresetPicker } from './presets.js';
 import { ScreenshotPanel } from './screenshot.js';
 import { UploadPanel } from './upload.js';
+import { SliceViews } from './slices.js';
+import { OrientationOverlay } from './orientation.js';
 import { foldableSections } from './panels.js';
 
 const STREAM_MAX_SIDE = 1024; // cap on the streamed frame size (device pixels): bandwidth and server time
@@ -53,6 +55,11 @@ class App {
       onGestureEnd: () => this._cameraEdited(false),
     });
     this.viewer.maxSide = STREAM_MAX_SIDE;
+    // Orientation cube, scale bar, standard views and slice planes over the 3D view; the slice views beside it.
+    this.orientation = new OrientationOverlay({ stage: document.querySelector('.stage'), viewbar: document.querySelector('.viewbar'),
+      view: $('view'), camera: () => (this.session.live ? this.camera.toJSON() : null), onView: (cam) => this._standardView(cam) });
+    this.slices = new SliceViews({ root: $('slice-views'), toolbar: $('slice-bar'), onError: (e, context) => this._error(e, context),
+      onCursor: (point, planes) => Object.assign(this.orientation, { cursor: point, planes, showPlanes: planes.length > 0 }).draw() });
     const onError = (e, context) => this._error(e, context);
     this.session = new SceneSession({ onError });
     this.frames = new FrameStream({ viewer: this.viewer, stats: this.stats, onError, onDrawn: () => this._drawn() });
@@ -167,6 +174,7 @@ class App {
   _lost(reason) {
     this.session.forget();
     this.frames.forget();
+    this.slices.forget();
     this.scheduler.reset();
     this.messages.show(`Connection to the server lost: ${reason}. Reconnecting…`, 'error', { key: 'connection' });
     this._busy('Reconnecting…');
@@ -204,6 +212,8 @@ class App {
     $('stat-gl').textContent = gl.renderer || 'unknown';
     $('stat-gl').title = `${gl.vendor || ''} ${gl.version || ''}`.trim();
     this.renderControls.setCapabilities(caps);
+    this.orientation.setCapabilities(caps);
+    this.slices.setCapabilities(caps);
     this.tfEditor.setCapabilities(caps);
     this.lights.setCapabilities(caps);
     this.screenshot.setLimits(caps);
@@ -219,6 +229,7 @@ class App {
     if (!this.connection.rpc) return;
     this.scheduler.reset();
     await this.frames.stop();
+    await this.slices.close();
     this._busy(`Opening ${datasetName(ds)}…`);
     this.datasets.busy = true;
     const opening = ++this.openings; // a newer open makes this one's failure moot
@@ -271,6 +282,8 @@ class App {
       this.camera = OrbitCamera.fromJSON(scene.camera);
       this._adoptScene(scene);
       await this.frames.start(this.connection.rpc, this.session.sceneId);
+      this.orientation.setVolume(info);
+      this.slices.open(this.connection.rpc, this.session.volumeId, info).catch((e) => this._error(e, 'Could not open the slice views'));
       this.screenshot.fitTo(this.viewer.size);
       this.link.writeSoon();
       this.messages.dismiss('connection');
@@ -337,12 +350,14 @@ class App {
   // -- frames -----------------------------------------------------------------------
   _drawn() {
     this._busy('');
+    this.orientation.draw();
     document.body.dataset.frames = String(this.stats.framesDrawn);
   }
 
   async _resized() {
     if (!this.viewer.fit()) return;
     this.screenshot.fitTo(this.viewer.size);
+    this.orientation.draw();
     try {
       await this.frames.restart();
     } catch (e) {
@@ -370,6 +385,14 @@ class App {
   _cameraEdited(interacting) {
     this.lights.cameraMoved();
     this._edit({ camera: this.camera.toJSON() }, { interacting });
+    this.orientation.draw();
+  }
+
+  /** A standard view (orientation.js): its camera, framed by the server's rule. */
+  _standardView(cam) {
+    this.camera = OrbitCamera.fromJSON(cam);
+    this.cameraControls.show(this.camera);
+    this._cameraEdited(false);
   }
 
   _resetView() {

@@ -36,11 +36,14 @@ class VolumeMeta:
     spacing: tuple[float, float, float]
     value_range: tuple[float, float]
     dtype: str                            # u1 u2 i2 f4
+    #: Rows of the volume's LPS direction matrix (volume/model.py): world = direction @ volume frame.
+    direction: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
     @classmethod
     def of(cls, volume: "Volume") -> "VolumeMeta":
         return cls(volume.version, tuple(volume.dims), tuple(volume.spacing),  # type: ignore[arg-type]
-                   volume.value_range, volume.data.dtype.str.lstrip("<>|="))
+                   volume.value_range, volume.data.dtype.str.lstrip("<>|="),
+                   tuple(getattr(volume, "direction", cls.direction)))
 
     @property
     def voxels(self) -> int:

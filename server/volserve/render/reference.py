@@ -89,7 +89,7 @@ def ray_intervals(scene: Scene, volume: Volume, o: np.ndarray, d: np.ndarray) ->
     t1 = np.maximum(ta, tb).min(axis=1)
     t0 = np.maximum(t0, 0.0)
     for nx, ny, nz, w in scene.render.clip_planes:
-        n = np.array([nx, ny, nz])
+        n = np.asarray(volume.direction, dtype=np.float64).T @ np.array([nx, ny, nz])   # o, d are in the volume frame
         nd = d @ n
         no = o @ n + w
         par = np.abs(nd) < 1e-30
@@ -128,7 +128,11 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
     spacing = np.array(volume.spacing)
     half_n = (np.array(volume.dims, dtype=np.float64) - 1) / 2
     o_all, d_all = scene.camera.rays(width, height, pixels)
-    lights = world_lights(scene.lights, scene.camera)
+    # Into the volume frame (world = R @ frame, R the volume's direction), as the planners do.
+    rot = np.asarray(volume.direction, dtype=np.float64)
+    o_all, d_all = o_all @ rot, d_all @ rot
+    lights = tuple(WorldLight(lt.point, tuple(rot.T @ np.asarray(lt.vector)), lt.radiance)
+                   for lt in world_lights(scene.lights, scene.camera))
     t0_all, t1_all = ray_intervals(scene, volume, o_all, d_all)
     out = np.zeros((len(pixels), 4))
     bg = np.asarray(opts.background, dtype=np.float64)
@@ -174,6 +178,12 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
             val = np.where(valid, v, np.inf).min(axis=1)
         else:
             val = (v * length).sum(axis=1) / np.maximum(length.sum(axis=1), 1e-300)
+        if getattr(opts, "window", "tf") != "tf":   # render.window: grey by the window (render/window.py)
+            from .window import Window, display_linear, grey, projection_window_of
+            w = opts.window if isinstance(opts.window, Window) else projection_window_of(volume, comp, opts.crop)
+            res[:, :3] = display_linear(grey(val, w))[:, None]
+            res[:, 3] = 1.0
+            return res
         rgb, tau = table(val)
         a = 1.0 - np.exp(-tau)
         res[:, :3] = rgb * a[:, None]

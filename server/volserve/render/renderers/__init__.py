@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Callable
 
 from . import raycast, slicing
 from . import splat_axis, splat_layered, splat_view
+from . import slice as slice_plane
 
 if TYPE_CHECKING:
     from ..plan import FrameRequest, Plan, VolumeMeta
@@ -38,6 +39,7 @@ RENDERERS: dict[str, RendererEntry] = {
         RendererEntry("splat_axis", splat_axis.DESCRIPTION, splat_axis.COMPOSITING, splat_axis.plan),
         RendererEntry("splat_view", splat_view.DESCRIPTION, splat_view.COMPOSITING, splat_view.plan),
         RendererEntry("splat_layered", splat_layered.DESCRIPTION, splat_layered.COMPOSITING, splat_layered.plan),
+        RendererEntry("slice", slice_plane.DESCRIPTION, slice_plane.COMPOSITING, slice_plane.plan),
     )
 }
 
