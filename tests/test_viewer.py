@@ -32,9 +32,13 @@ tkinter = pytest.importorskip("tkinter", reason="this Python has no tkinter (Deb
 SAMPLE_STEP = 8   # photo.get() is one Tcl call per pixel: sample a grid
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def display() -> Iterator[str]:
-    """A private X server; Xvfb picks a free display number itself (-displayfd)."""
+    """A private X server; Xvfb picks a free display number itself (-displayfd).
+
+    Session-scoped: Tk keeps its X connection after ``destroy()``, so an Xvfb stopped while the
+    process goes on ends the process at the next Tk call of another module (test_upload_viewer.py).
+    """
     xvfb = shutil.which("Xvfb")
     if xvfb is None:
         pytest.skip("Xvfb is not installed (apt-get install -y xvfb): the viewer needs an X display")

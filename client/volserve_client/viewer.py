@@ -184,16 +184,41 @@ def parse_dataset(key: str) -> dict[str, Any]:
     return {"path": key}
 
 
-def domain_preset(presets: list[Preset], value_range: tuple[float, float]) -> Preset | None:
-    """A preset made for this volume's units (fixed domain, e.g. Hounsfield) that the data spans."""
-    lo, hi = value_range
-    for p in presets:
-        d = p.tf.get("domain")
-        if d:
-            overlap = min(hi, d[1]) - max(lo, d[0])
-            if overlap > 0.5 * (d[1] - d[0]) and overlap > 0.5 * (hi - lo):
-                return p
-    return None
+def data_preset(listed: list[dict[str, Any]], modality: dict[str, Any] | None) -> str | None:
+    """The preset a new volume starts from, as the web page picks it: for CT in Hounsfield units
+    (``volume.info.modality``) the first CT preset that fits; otherwise none, so the server's first
+    TF from the histogram shows. ``listed`` is ``tf.presets {volume}``'s answer."""
+    if not (modality and modality.get("hounsfield")):
+        return None
+    return next((p["name"] for p in listed if p.get("group") == "CT" and p.get("fits", True)), None)
+
+
+def raw_layout(text: str) -> dict[str, Any]:
+    """``"X Y Z DTYPE [little|big] [HEADER_BYTES]"`` (what the raw dialog asks) → volume.upload's ``raw``.
+
+    Raises:
+        ValueError: not that shape.
+    """
+    parts = text.replace(",", " ").replace("x", " ").split()
+    if len(parts) < 4:
+        raise ValueError("give the size and type, e.g. 256 256 128 u2 (optionally little/big and header bytes)")
+    raw: dict[str, Any] = {"dims": [int(v) for v in parts[:3]], "dtype": parts[3]}
+    for extra in parts[4:]:
+        if extra in ("little", "big"):
+            raw["endian"] = extra
+        else:
+            raw["offset"] = int(extra)
+    return raw
+
+
+def guess_raw(name: str) -> str:
+    """A starting text for the raw dialog from a name like ``vol_64x64x32_uint16.raw``."""
+    import re
+    m = re.search(r"(\d+)[x×](\d+)[x×](\d+)", name)
+    dims = " ".join(m.groups()) if m else "64 64 64"
+    words = {"uint8": "u1", "u8": "u1", "uint16": "u2", "u16": "u2", "int16": "i2", "float32": "f4", "float": "f4"}
+    t = next((v for k, v in words.items() if k in name.lower()), "u1")
+    return f"{dims} {t}"
 
 
 # -- the network side --------------------------------------------------------------------------
@@ -203,7 +228,8 @@ class Link:
 
     Events are tuples: ``("connected", hello, datasets, presets)``, ``("opened", key, info,
     scene, preset)``, ``("updated", scene_version, more_pending)``, ``("frame", ppm, header,
-    latency_ms)``, ``("gl", text)``, ``("saved", path, frame)``, ``("error", text)``.
+    latency_ms)``, ``("gl", text)``, ``("saved", path, frame)``, ``("progress", phase, done,
+    total)`` while an upload runs, ``("cancelled", name)``, ``("error", text)``.
     """
 
     def __init__(self, url: str, token: str | None, events: queue.Queue, fmt: str = "jpeg") -> None:
@@ -224,6 +250,7 @@ class Link:
         self._probes: deque[tuple[int, float]] = deque(maxlen=16)
         self._gl_known = False
         self._stopping = False
+        self._upload: Future | None = None
         #: scene version of the newest answered scene.update (frames showing it carry it)
         self.version = 0
 
@@ -238,6 +265,15 @@ class Link:
 
     def open(self, key: str, size: Size) -> None:
         self.submit(self._open(key, size), f"opening {key}")
+
+    def upload(self, paths: list[Path], size: Size, raw: dict[str, Any] | None = None) -> None:
+        """Upload files (one volume file, or a folder's slices) and show the volume they make."""
+        self._upload = self.submit(self._upload_files(paths, size, raw), f"uploading {paths[0].name}")
+
+    def cancel_upload(self) -> None:
+        """Stop the upload in progress (the client sends volume.cancel) or the server's read of it."""
+        if self._upload is not None and not self._upload.done():
+            self._upload.cancel()
 
     def resize(self, size: Size) -> None:
         self.submit(self._resize(size), "resizing the frame stream")
@@ -287,14 +323,39 @@ class Link:
             self._pending = None
             await self._teardown()
             vol = await self.client.open_volume(**parse_dataset(key))
-            self._volume_id = vol.id
-            preset = domain_preset(self.presets, vol.info.value_range)
-            parts = {"preset": preset.name} if preset else {}   # the server expands its TF and render options
-            scene = await self.client.create_scene(vol, **parts)
-            self.scene_id = scene.id
-            self.version = scene.version or 0
-            self.events.put(("opened", key, vol.info, scene.scene, preset.name if preset else ""))
-            await self._subscribe(size)
+            await self._show(vol, key, size)
+
+    async def _show(self, vol: Any, key: str, size: Size) -> None:
+        """A scene of a volume just opened or uploaded, from the preset that fits it (if any), streamed."""
+        assert self.client is not None
+        self._volume_id = vol.id
+        listed = (await self.client.call("tf.presets", {"volume": vol.id}))["presets"]
+        info = await self.client.call("volume.info", {"id": vol.id})
+        preset = data_preset(listed, info.get("modality"))
+        parts = {"preset": preset} if preset else {}   # the server expands its TF and render options
+        scene = await self.client.create_scene(vol, **parts)
+        self.scene_id = scene.id
+        self.version = scene.version or 0
+        self.events.put(("opened", key, vol.info, scene.scene, preset or ""))
+        await self._subscribe(size)
+
+    async def _upload_files(self, paths: list[Path], size: Size, raw: dict[str, Any] | None) -> None:
+        assert self.client is not None and self._lock is not None
+        name = paths[0].parent.name if len(paths) > 1 else paths[0].name
+        async with self._lock:
+            self._gen += 1
+            self._pending = None
+            await self._teardown()
+            try:
+                vol = await self.client.upload_files(
+                    paths if len(paths) > 1 else paths[0], name=None if len(paths) == 1 else name, raw=raw,
+                    progress=lambda phase, done, total: self.events.put(("progress", phase, done, total)))
+            except asyncio.CancelledError:
+                self.events.put(("cancelled", name))
+                raise
+            finally:
+                self.events.put(("progress", "done", 0, 0))
+            await self._show(vol, f"{vol.info.name} (uploaded)", size)
 
     async def _teardown(self) -> None:
         """Drop the old stream, scene and volume; stale ids are not worth an error."""
@@ -473,6 +534,24 @@ class ViewerApp:
         self.dataset_box = ttk.Combobox(side, textvariable=self.dataset_var, state="readonly", width=26)
         self.dataset_box.pack(fill="x", pady=(0, 8))
         self.dataset_box.bind("<<ComboboxSelected>>", lambda e: self.open_dataset(self.dataset_var.get()))
+        ups = ttk.Frame(side)
+        ups.pack(fill="x", pady=(0, 8))
+        self.upload_file_button = ttk.Button(ups, text="Upload file…", command=self.ask_upload_file)
+        self.upload_file_button.pack(side="left")
+        self.upload_folder_button = ttk.Button(ups, text="Upload folder…", command=self.ask_upload_folder)
+        self.upload_folder_button.pack(side="left", padx=(4, 0))
+        self.progress_anchor = ttk.Frame(side)   # holds the progress line while an upload runs
+        self.progress_anchor.pack(fill="x")
+        self.progress_frame = ttk.Frame(self.progress_anchor)
+        self.progress_var = tk.DoubleVar()
+        self.progress_text = tk.StringVar()
+        self.progress_bar = ttk.Progressbar(self.progress_frame, variable=self.progress_var, maximum=1.0, length=150)
+        self.progress_bar.grid(row=0, column=0, sticky="ew")
+        self.cancel_button = ttk.Button(self.progress_frame, text="Cancel", command=self.cancel_upload)
+        self.cancel_button.grid(row=0, column=1, padx=(4, 0))
+        ttk.Label(self.progress_frame, textvariable=self.progress_text, foreground="#777").grid(
+            row=1, column=0, columnspan=2, sticky="w")
+        self.progress_frame.columnconfigure(0, weight=1)
         ttk.Label(side, text="Preset").pack(anchor="w")
         self.preset_box = ttk.Combobox(side, textvariable=self.preset_var, state="readonly", width=26)
         self.preset_box.pack(fill="x", pady=(0, 8))
@@ -491,7 +570,7 @@ class ViewerApp:
         self.step_scale.pack(fill="x", pady=(0, 8))
         ttk.Checkbutton(side, text="Shading", variable=self.shading_var,
                         command=lambda: self._set_render(shading=bool(self.shading_var.get()))).pack(anchor="w")
-        ttk.Label(side, text="drag: orbit · right-drag: pan\nwheel: zoom · s: screenshot",
+        ttk.Label(side, text="drag: orbit · right-drag: pan\nwheel: zoom · s: screenshot\nu: upload a file",
                   foreground="#777").pack(anchor="w", pady=(16, 0))
         # The status line: stats, then messages and errors. width=1: changing text never resizes the window.
         bar = ttk.Frame(r, padding=(6, 2))
@@ -512,6 +591,7 @@ class ViewerApp:
         c.bind("<Button-4>", lambda e: self.on_wheel(1))
         c.bind("<Button-5>", lambda e: self.on_wheel(-1))
         r.bind("<KeyPress-s>", lambda e: self.screenshot())
+        r.bind("<KeyPress-u>", lambda e: self.ask_upload_file())
         r.protocol("WM_DELETE_WINDOW", self.close)
 
     def canvas_size(self) -> Size:
@@ -576,6 +656,10 @@ class ViewerApp:
             # The server's normalised render options (a preset's, say) win, unless newer edits are on their way.
             if "render" in result.scene and not more_pending:
                 self._adopt_render(result.scene["render"])
+        elif kind == "progress":
+            self._show_progress(*ev[1:])
+        elif kind == "cancelled":
+            self.show_message(f"upload of {ev[1]} cancelled", error=False)
         elif kind == "gl":
             self.gl = ev[1]
         elif kind == "saved":
@@ -617,6 +701,68 @@ class ViewerApp:
         """Open ``PATH`` or ``synthetic:KIND`` and show it (replaces the current scene)."""
         self.dataset_var.set(key)
         self.link.open(key, self.canvas_size())
+
+    # Uploads --------------------------------------------------------------------------------------
+    def ask_upload_file(self) -> None:
+        """A file dialog for one volume file (or several slices of a series)."""
+        from tkinter import filedialog
+        exts = (self.hello.capabilities.get("upload", {}).get("extensions", []) if self.hello else [])
+        names = filedialog.askopenfilenames(parent=self.root, title="Upload a volume",
+                                            filetypes=[("Volumes", " ".join(f"*{e}" for e in exts)), ("All files", "*")])
+        if names:
+            self.upload_files([Path(n) for n in names])
+
+    def ask_upload_folder(self) -> None:
+        """A folder dialog: every file of a DICOM series or image stack."""
+        from tkinter import filedialog
+        folder = filedialog.askdirectory(parent=self.root, title="Upload a DICOM or image folder", mustexist=True)
+        if folder:
+            files = sorted(p for p in Path(folder).iterdir() if p.is_file() and not p.name.startswith("."))
+            if files:
+                self.upload_files(files)
+            else:
+                self.show_message(f"{folder} holds no files")
+
+    def upload_files(self, paths: list[Path], raw: dict[str, Any] | None = None) -> None:
+        """Upload and show; a single file no reader knows asks for its raw layout first."""
+        exts = self.hello.capabilities.get("upload", {}).get("extensions", []) if self.hello else []
+        if len(paths) == 1 and raw is None:
+            name = paths[0].name.lower()
+            ext = ".nii.gz" if name.endswith(".nii.gz") else paths[0].suffix.lower()
+            if ext not in exts or ext == ".raw":
+                from tkinter import simpledialog
+                text = simpledialog.askstring("Raw voxels", f"{paths[0].name} has no header the server reads.\n"
+                                              "Size and type (X Y Z u1/u2/i2/f4 [little|big] [header bytes]):",
+                                              initialvalue=guess_raw(paths[0].name), parent=self.root)
+                if not text:
+                    return
+                try:
+                    raw = raw_layout(text)
+                except ValueError as e:
+                    self.show_message(f"raw layout: {e}")
+                    return
+        self.link.upload(paths, self.canvas_size(), raw)
+
+    def cancel_upload(self) -> None:
+        self.link.cancel_upload()
+
+    def _show_progress(self, phase: str, done: int, total: int) -> None:
+        if phase == "done":
+            self.progress_bar.stop()
+            self.progress_frame.pack_forget()
+            return
+        if not self.progress_frame.winfo_ismapped():
+            self.progress_frame.pack(fill="x", pady=(0, 8))
+        mib = lambda n: f"{n / 1048576:.1f} MiB"  # noqa: E731
+        if phase == "upload":
+            self.progress_bar.configure(mode="determinate")
+            self.progress_var.set(done / total if total else 0.0)
+            self.progress_text.set(f"uploading {mib(done)} of {mib(total)}")
+        else:
+            if str(self.progress_bar.cget("mode")) != "indeterminate":
+                self.progress_bar.configure(mode="indeterminate")
+                self.progress_bar.start(30)
+            self.progress_text.set(f"the server reads {mib(total)}…")
 
     def compositing_forms(self, renderer: str | None = None) -> list[str]:
         """The compositing forms ``renderer`` (default: the current one) supports, from server.hello."""
