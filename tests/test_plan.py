@@ -47,7 +47,8 @@ def test_planning_imports_no_gl():
 
 
 def test_table_is_the_one_source_of_renderer_names_and_forms():
-    assert RENDERER_NAMES == tuple(RENDERERS) == ("raycast", "slicing")
+    assert RENDERER_NAMES == tuple(RENDERERS) == ("raycast", "slicing", "splat_axis", "splat_view", "splat_layered",
+                                                  "slice")
     for entry in RENDERERS.values():
         assert set(entry.compositing) <= set(COMPOSITING) and entry.description
         assert entry.to_json() == {"name": entry.name, "description": entry.description,
