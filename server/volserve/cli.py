@@ -164,6 +164,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "shading":
         from .bench.shading import main as bench_shading
         return bench_shading(args)
+    if args.what == "splat":
+        from .bench.splat import main as bench_splat
+        return bench_splat(args)
     from .bench.serve import main as bench_serve
     return bench_serve(args)
 
@@ -210,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(fn=cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks: speed against error")
-    b.add_argument("what", choices=["render", "shading", "serve"])
+    b.add_argument("what", choices=["render", "shading", "serve", "splat"])
     b.add_argument("--json", action="store_true", help="JSON Lines output")
     b.add_argument("--dataset", action="append", help="path or synthetic:KIND[:SIZE] (repeatable)")
     b.add_argument("--sizes", default="256,512")
@@ -226,6 +229,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--clients", type=int, default=4)
     b.add_argument("--seconds", type=float, default=10.0)
     b.add_argument("--url", default=None, help="bench serve: an existing server (else one is started)")
+    b.add_argument("--frames", type=int, default=125, help="bench splat: frames of the rotation (thesis Table 5.2)")
+    b.add_argument("--size", type=int, default=512, help="bench splat: frame edge in pixels")
+    b.add_argument("--elevation", type=float, default=20.0, help="bench splat: rotation elevation (degrees)")
+    b.add_argument("--step", type=float, default=1.0, help="bench splat: render.step of every renderer")
+    b.add_argument("--ert", type=float, default=0.002, help="bench splat: render.ert (termination, culling)")
+    b.add_argument("--shading", action="store_true", help="bench splat: shaded samples")
     b.set_defaults(fn=cmd_bench)
     return p
 
