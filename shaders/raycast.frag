@@ -114,7 +114,7 @@ void main() {
 #endif
     if (t.y <= t.x) { frag = u_background; return; }
 
-    uvec2 px = uvec2(gl_FragCoord.xy);
+    uvec2 px = uvec2(gl_FragCoord.xy - u_origin);   // pixel of this view (u_origin: rays.glsl)
     uint row = uint(u_size.y) - 1u - px.y;  // row 0 at the top, as in the reference
     float h = float(pcg_hash(px.x + row * uint(u_size.x) + pcg_hash(u_seed))) * (1.0 / 4294967296.0);
     float j = 0.5 + u_jitter * (h - 0.5);   // sample position inside its segment

@@ -8,9 +8,10 @@ uniform vec3 u_right;      // right, scaled by tan(fov/2)*aspect (perspective) o
 uniform vec3 u_upv;        // up, scaled by tan(fov/2) or half height
 uniform int u_ortho;
 uniform ivec2 u_size;      // image size in pixels
+uniform vec2 u_origin;     // lower-left pixel of the pass's viewport in its target (Pass.viewport); 0 otherwise
 
 void primary_ray(out vec3 o, out vec3 d) {
-    vec2 ndc = 2.0 * gl_FragCoord.xy / vec2(u_size) - 1.0;
+    vec2 ndc = 2.0 * (gl_FragCoord.xy - u_origin) / vec2(u_size) - 1.0;
     vec3 off = ndc.x * u_right + ndc.y * u_upv;
     if (u_ortho == 1) { o = u_eye + off; d = u_fwd; }
     else { o = u_eye; d = normalize(u_fwd + off); }

@@ -127,6 +127,10 @@ class Pass:
     blend: BlendState | None = None
     clear: tuple[float, float, float, float] | None = None   # clear the target first
     target: Node | None = None   # a node whose value has ``.fbo`` (sheets, layers); None: the frame
+    #: (x, y, width, height) in pixels of the frame, y up from its bottom row as GL counts: the pass draws
+    #: (and clears) only there, and the frame loop sets its shaders' ``u_origin`` to (x, y) so they place
+    #: their pixels (several views in one target, one read-back: search/views.py). None: the whole frame.
+    viewport: tuple[int, int, int, int] | None = None
 
     @property
     def defines(self) -> tuple[tuple[str, Any], ...]:

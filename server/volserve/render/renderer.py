@@ -103,6 +103,7 @@ class Renderer:
             fbo.viewport = (0, 0, plan.width, plan.height)
             try:
                 for p in plan.passes:
+                    fbo.viewport = p.viewport if p.viewport is not None else (0, 0, plan.width, plan.height)
                     self._draw(p, sources, fbo)
                 if read is not None:
                     out = read(target, sources, plan)
@@ -130,8 +131,12 @@ class Renderer:
             binder.set(sampler, unit)
         for name, value in p.uniforms.items():
             binder.set(name, value)
+        if "u_origin" in compiled.program:
+            # The frame loop's own uniform (rays.glsl): a program keeps uniform values between draws, so a
+            # whole-frame pass after a viewport pass of the same program must get its 0 back.
+            compiled.program["u_origin"].value = (float(p.viewport[0]), float(p.viewport[1])) if p.viewport else (0.0, 0.0)
         if p.clear is not None:
-            fbo.clear(*p.clear)
+            fbo.clear(*p.clear, viewport=p.viewport)
         if p.blend is None:
             self.ctx.disable(moderngl.BLEND)
         else:

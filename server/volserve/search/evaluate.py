@@ -28,7 +28,7 @@ import argparse
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -51,25 +51,47 @@ class RenderCore:
 
 
 def render_views(core: RenderCore, volume: Volume, tf: dict, cameras: list[dict], size: int,
-                 render: dict) -> np.ndarray:
+                 render: dict, one_pass: bool = True) -> np.ndarray:
     """Premultiplied RGBA views (V, size, size, 4) of ``volume`` with scene JSON parts ``tf`` and ``render``.
 
-    The one adapter to the render core (see the module docstring).
+    The one adapter to the render core (see the module docstring). ``one_pass``: every view in one plan
+    and one read-back (:mod:`.views`); False renders them as separate frames (the measured baseline).
     """
+    return render_candidates(core, volume, [tf], cameras, size, render, one_pass)[0]
+
+
+def render_candidates(core: RenderCore, volume: Volume, tfs: list[dict], cameras: list[dict], size: int,
+                      render: dict, one_pass: bool = True) -> np.ndarray:
+    """Views (B, V, size, size, 4) of B candidate TFs; with ``one_pass`` all B·V views are one plan
+    (a row of views per candidate) read back once."""
+    from ..render.plan import VolumeMeta
     from ..render.renderer import Renderer
+    from ..render.resources import BuildContext
     from ..render.scene import Scene
+    from .views import split_views, views_plan
 
     if core.renderer is None:
         core.renderer = Renderer()
     # One scene per candidate, only its camera updated per view: the TF's resources (LUT, empty-space
     # map) are keyed by the TF version and built once per candidate, not once per view.
-    scene = Scene.from_json({"tf": tf, "render": render, "camera": cameras[0]})
-    frames = []
-    for k, camera in enumerate(cameras):
-        if k:
-            scene.update({"camera": camera})
-        frames.append(core.renderer.render(scene, volume, size, size))
-    return np.stack(frames)
+    scenes = [Scene.from_json({"tf": tf, "render": render, "camera": cameras[0]}) for tf in tfs]
+    if not one_pass:
+        out = []
+        for scene in scenes:
+            frames = []
+            for k, camera in enumerate(cameras):
+                if k:
+                    scene.update({"camera": camera})
+                frames.append(core.renderer.render(scene, volume, size, size))
+            out.append(np.stack(frames))
+        return np.stack(out)
+    meta = VolumeMeta.of(volume)
+    plans = [views_plan(scene, meta, cameras, size, row=b, rows=len(scenes)) for b, scene in enumerate(scenes)]
+    plan = plans[0] if len(plans) == 1 else replace(plans[0], passes=tuple(p for pl in plans for p in pl.passes))
+    sources = BuildContext(core.renderer.ctx, volumes={volume.version: volume},
+                           tfs={scene.versions["tf"]: scene.tf for scene in scenes})
+    frame = core.renderer.run(plan, sources)
+    return split_views(frame, len(cameras), size, rows=len(scenes))
 
 
 def sphere_directions(n: int) -> np.ndarray:
@@ -118,6 +140,10 @@ class CandidateEvaluator:
     metric: VdeParams | None = None
     core: RenderCore = field(default_factory=RenderCore)
     evaluations: int = 0
+    #: all views of a candidate in one plan and one read-back (:mod:`.views`); False: a frame per view
+    one_pass: bool = True
+    #: candidates rendered together (rows of one target) when the search hands over several points
+    batch: int = 1
 
     def __post_init__(self) -> None:
         lo, hi = self.volume.value_range
@@ -135,14 +161,19 @@ class CandidateEvaluator:
     def images(self, u: np.ndarray, size: int | None = None) -> np.ndarray:
         """The candidate's views, (V, H, W, 4) premultiplied RGBA."""
         tf = opacity_tf_json(self.space, np.asarray(u, dtype=np.float64), self.domain)
-        return render_views(self.core, self.volume, tf, self.cameras, size or self.size, self.render_options())
+        return render_views(self.core, self.volume, tf, self.cameras, size or self.size, self.render_options(),
+                            self.one_pass)
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
         scores = np.empty(len(pts))
-        for i, u in enumerate(pts):
-            gray, ne = gray8(self.images(u))
-            scores[i] = vde_scores(gray[None], ne[None], self.metric).m[0]
+        step = max(1, self.batch) if self.one_pass else 1
+        for i in range(0, len(pts), step):
+            tfs = [opacity_tf_json(self.space, u, self.domain) for u in pts[i:i + step]]
+            views = render_candidates(self.core, self.volume, tfs, self.cameras, self.size, self.render_options(),
+                                      self.one_pass)
+            gray, ne = gray8(views)
+            scores[i:i + step] = vde_scores(gray, ne, self.metric).m
         self.evaluations += len(pts)
         return scores
 
