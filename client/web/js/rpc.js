@@ -97,7 +97,7 @@ export function parseBinaryFrame(data) {
   const header = parseJSON(text, 'binary header');
   if (!isObject(header)) throw parseError('binary header must be a JSON object');
   if (Object.hasOwn(BINARY_HEADERS, header.type)) checkHeader(header, header.type);
-  else throw new ProtocolError(`binary header "type" must be "frame" or "upload", got ${JSON.stringify(header.type)}`, '/type');
+  else throw new ProtocolError(`binary header "type" must be one of ${Object.keys(BINARY_HEADERS).join(', ')}, got ${JSON.stringify(header.type)}`, '/type');
   return { header, payload: bytes.subarray(4 + n) };
 }
 
@@ -140,6 +140,20 @@ export const BINARY_HEADERS = Object.freeze({
       encode_ms: { kind: 'number', minimum: 0 },
       quality: { kind: 'enum', values: ['interactive', 'still'] },
       dropped: { kind: 'integer', minimum: 0 },
+    },
+  }),
+  thumbnail: Object.freeze({
+    required: ['format', 'height', 'job', 'rank', 'request', 'type', 'width'],
+    exactlyOne: [],
+    additional: false,
+    fields: {
+      type: { kind: 'const', value: 'thumbnail' },
+      request: { kind: 'request_id' },
+      job: { kind: 'object_id' },
+      rank: { kind: 'integer', minimum: 1 },
+      format: { kind: 'const', value: 'png' },
+      width: { kind: 'integer', minimum: 1 },
+      height: { kind: 'integer', minimum: 1 },
     },
   }),
   upload: Object.freeze({
