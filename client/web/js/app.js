@@ -15,7 +15,7 @@ import { FrameViewer } from './viewer.js';
 import { TFEditor } from './tfeditor.js';
 import { UpdateScheduler, mergeRender } from './updates.js';
 import { ViewLink, renderDiff } from './urlstate.js';
-import { Messages, describeError } from './messages.js';
+import { Messages, describeError, errorDetails } from './messages.js';
 import { FrameStats } from './stats.js';
 import { ClipPanel, defaultClip, halfDiagonal } from './clipping.js';
 import { LightsPanel } from './lights.js';
@@ -24,6 +24,9 @@ import { DatasetPicker, datasetKey, datasetName, showVolumeInfo } from './datase
 import { PresetPicker } from './presets.js';
 import { ScreenshotPanel } from './screenshot.js';
 import { UploadPanel } from './upload.js';
+import { MaterialPanel } from './material.js';
+import { CropHandles } from './cropbox.js';
+import { Shortcuts } from './shortcuts.js';
 import { SliceViews } from './slices.js';
 import { OrientationOverlay } from './orientation.js';
 import { foldableSections } from './panels.js';
@@ -32,6 +35,9 @@ const STREAM_MAX_SIDE = 1024; // cap on the streamed frame size (device pixels):
 const RESIZE_SETTLE_MS = 200;
 
 const $ = (id) => document.getElementById(id);
+/** Physical size of the box the voxel centres span: (dims − 1) · spacing (proto/README.md, world space). */
+const volumeExtent = (info) => (info && Array.isArray(info.dims) && Array.isArray(info.spacing)
+  ? info.dims.map((n, k) => (n - 1) * info.spacing[k]) : null);
 const clone = (v) => (v === undefined || v === null ? v : JSON.parse(JSON.stringify(v)));
 const same = (a, b) => JSON.stringify(a) === JSON.stringify(b);
 
@@ -111,6 +117,12 @@ class App {
       onInfo: (text) => this.messages.show(text, 'info'),
       onError: (e, context) => (context ? this._error(e, context) : this.messages.show(String(e), 'error')),
     });
+    this.material = new MaterialPanel({ box: $('material'), onChange: (patch, opts) => this._renderEdited(patch, opts) });
+    this.cropHandles = new CropHandles({
+      stage: document.querySelector('.stage'), view: $('view'), camera: () => this.camera, button: $('crop-handles'),
+      extent: () => volumeExtent(this.session.info), crop: () => this.clipPanel.cropBox,
+      onChange: (crop, opts) => { this._renderEdited({ crop }, opts); this.clipPanel.setRender(this.render); },
+    });
     this.upload = new UploadPanel({
       slot: $('upload-slot'), stage: document.querySelector('.stage'), rpc: () => this.connection.rpc,
       onOpened: (opened, name) => this._openDataset({ upload: { name } }, { opened }),
@@ -123,6 +135,23 @@ class App {
       onStatus: (state, text) => this._status(state, text),
       onProtocolError: (e) => this._error(e, 'Server sent a bad message'),
       onError: (e) => this._error(e, 'Could not start the viewer'),
+    });
+    this.shortcuts = new Shortcuts({
+      statsBox: $('stats'), statsButton: $('stats-toggle'), helpButton: $('shortcuts-help'),
+      actions: {
+        r: () => this._resetView(),
+        o: () => {
+          this.camera.setProjection(this.camera.projection === 'perspective' ? 'orthographic' : 'perspective');
+          this.cameraControls.show(this.camera);
+          this._cameraEdited(false);
+        },
+        c: () => this.cropHandles.toggle(),
+        u: () => this.upload.button.click(),
+        t: () => this.presetPicker.toggleGallery(),
+        p: () => this.screenshot.take(),
+        l: () => this._copyLink(),
+        Escape: () => { this.upload.menu.hidden = true; },
+      },
     });
     foldableSections(document.querySelector('.panel'));
     $('tf-opacity-scale').addEventListener('input', (e) => { $('tf-opacity-scale-out').value = Number(e.target.value).toFixed(2); });
@@ -343,6 +372,7 @@ class App {
 
   _showRender() {
     this.renderControls.show(this.render);
+    this.material.show(this.render);
     this.clipPanel.setRender(this.render);
     this.lights.setShading(Boolean(this.render && this.render.shading));
   }
@@ -564,7 +594,7 @@ class App {
   _error(e, context) {
     const text = describeError(e, context);
     console.error(text, e);
-    this.messages.show(text, 'error');
+    this.messages.show(text, 'error', { details: errorDetails(e) });
   }
 }
 

@@ -1,10 +1,48 @@
 // The visible message area: errors stay until dismissed, notes fade; nothing fails silently.
+// An error reads as words for people (what failed, what the server said, without JSON
+// pointers and method names); the protocol's code, field path, reason and error id sit in a
+// details line under it for whoever reports the problem.
 
-/** Visible message area: errors stay until dismissed, info fades. Repeats are counted, not stacked. */
+/** What each JSON-RPC code means, in words (proto/README.md, Errors); negative local codes are the page's own. */
+const MEANINGS = {
+  '-32700': 'the server could not read a message from the page',
+  '-32600': 'the page sent something the server does not accept as a request',
+  '-32601': 'the server does not know this request (is it an older version?)',
+  '-32602': 'a value was refused',
+  '-32603': 'the server hit an internal error',
+  '-32001': 'it no longer exists on the server (it belonged to an earlier connection)',
+  '-32002': 'a limit of the server was reached',
+  '-32003': "that path is outside the server's data folder",
+  '-32004': "there is no such file in the server's data folder",
+  '-32005': 'the server could not read the volume',
+  '-32006': 'the server could not render the picture',
+  '-32007': 'the upload was incomplete or its file could not be read',
+  '-32008': 'it was cancelled',
+  '-1': 'the page is not connected to the server',
+  '-2': 'the server did not answer in time',
+  '-3': 'the connection to the server closed',
+};
+
+const isRpc = (e) => e && typeof e.code === 'number' && e.name === 'RpcError';
+
+/** The server's message without the JSON pointer in front and the "(at /path)" behind. */
+function plain(e) {
+  let text = isRpc(e) && typeof e.rpcMessage === 'string' ? e.rpcMessage : (e && e.message ? e.message : String(e));
+  text = text.replace(/^\/[\w/~.-]*:\s*/, '').replace(/\s*\(at \/[^)]*\)\s*$/, '').trim();
+  if (isRpc(e) && e.data && e.data.limit) {
+    text = text.replace(/\s*\(server\.hello lists the limits\)/, '');
+  }
+  return text;
+}
+
 export class Messages {
   constructor(box) { this.box = box; this.items = new Map(); }
 
-  show(text, level = 'error', { timeoutMs = level === 'error' ? 0 : 4000, key = text } = {}) {
+  /**
+   * Show a message; the same text again counts up instead of stacking.
+   * @param {{timeoutMs?: number, key?: string, details?: string|null}} opts details: the small print
+   */
+  show(text, level = 'error', { timeoutMs = level === 'error' ? 0 : 4000, key = text, details = null } = {}) {
     let item = this.items.get(key);
     if (item) {
       item.count += 1;
@@ -14,9 +52,26 @@ export class Messages {
       const el = document.createElement('div');
       el.className = `msg ${level}`;
       el.setAttribute('role', level === 'error' ? 'alert' : 'status');
+      const body = document.createElement('div');
+      body.className = 'body';
       const t = document.createElement('span');
       t.className = 'text';
       t.textContent = text;
+      body.append(t);
+      if (details) {
+        const d = document.createElement('details');
+        d.className = 'details';
+        const [summary, ...rest] = details.split('\n');
+        const s = document.createElement('summary');
+        s.textContent = summary;
+        d.append(s);
+        if (rest.length) {
+          const pre = document.createElement('pre');
+          pre.textContent = rest.join('\n');
+          d.append(pre);
+        }
+        body.append(d);
+      }
       const c = document.createElement('span');
       c.className = 'count';
       const close = document.createElement('button');
@@ -24,7 +79,7 @@ export class Messages {
       close.setAttribute('aria-label', 'Dismiss message');
       close.textContent = '×';
       close.addEventListener('click', () => this.dismiss(key));
-      el.append(t, c, close);
+      el.append(body, c, close);
       this.box.append(el);
       item = { el, count: 1, timer: null };
       this.items.set(key, item);
@@ -45,10 +100,28 @@ export class Messages {
   get errorCount() { return this.box.querySelectorAll('.msg.error').length; }
 }
 
-/** The text shown for a failure: the context, the server's message and code, and its error id. */
+/** The words shown for a failure: what failed (context) and what the server said, or what the code means. */
 export function describeError(e, context) {
-  const code = e && e.code !== undefined && typeof e.code === 'number' && e.name === 'RpcError' ? ` (code ${e.code})` : '';
-  const extra = e && e.data && e.data.error_id ? ` [error id ${e.data.error_id}]` : '';
-  const text = e && e.message ? e.message : String(e);
-  return `${context}: ${text}${code}${extra}`;
+  const said = plain(e);
+  const meaning = isRpc(e) ? MEANINGS[String(e.code)] : '';
+  const text = said || meaning || 'something went wrong';
+  return context ? `${context}: ${text}` : text;
+}
+
+/**
+ * The details line of a failure, or null for one that is not the server's: "code −32602 · a value
+ * was refused" first (always visible), then method, field, reason, limit and error id.
+ */
+export function errorDetails(e) {
+  if (!isRpc(e)) return null;
+  const meaning = MEANINGS[String(e.code)];
+  const lines = [`code ${e.code}${meaning ? ` · ${meaning}` : ''}`];
+  const d = e.data || {};
+  if (e.method) lines.push(`request: ${e.method}`);
+  if (d.path) lines.push(`field: ${d.path}`);
+  if (d.reason) lines.push(`reason: ${d.reason}`);
+  if (d.limit) lines.push(`limit: ${d.limit} = ${d.max} (asked for ${d.value})`);
+  if (d.error_id) lines.push(`error id: ${d.error_id} (in the server log)`);
+  if (e.rpcMessage && plain(e) !== e.rpcMessage) lines.push(`server said: ${e.rpcMessage}`);
+  return lines.join('\n');
 }

@@ -1,5 +1,7 @@
 // The "Screenshot" panel: a still at a chosen size through scene.render, saved as PNG, within
-// the server's image limits (server.hello limits.max_image_side, max_image_pixels).
+// the server's image limits (server.hello limits.max_image_side, max_image_pixels). The server's
+// PNG keeps the scene's transparency; the background choice composites it here over what the
+// view shows (the stream's JPEG frames are the picture over black), white, a colour, or nothing.
 
 import { fmtBytes } from './stats.js';
 
@@ -19,6 +21,16 @@ export class ScreenshotPanel {
     this.maxPixels = Infinity;
     this.url = null;
     $('screenshot').addEventListener('click', () => this.take());
+    $('shot-background').addEventListener('change', () => { $('shot-colour').hidden = $('shot-background').value !== 'custom'; });
+  }
+
+  /** The colour transparent parts become, or null to keep them transparent. */
+  background() {
+    const v = $('shot-background').value;
+    if (v === 'transparent') return null;
+    if (v === 'white') return '#ffffff';
+    if (v === 'custom') return $('shot-colour').value;
+    return '#000000'; // as on screen: the JPEG stream is the premultiplied picture over black
   }
 
   setLimits(caps) {
@@ -56,7 +68,7 @@ export class ScreenshotPanel {
       if (!(await this.ready())) { this.onError('No scene to take a screenshot of yet.'); return; }
       const { result, frame } = await this.render({ width: w, height: h });
       if (!frame) throw new Error('the server answered without sending the image');
-      const blob = new Blob([frame.payload], { type: 'image/png' });
+      const blob = await composite(new Blob([frame.payload], { type: 'image/png' }), this.background());
       if (this.url) URL.revokeObjectURL(this.url);
       this.url = URL.createObjectURL(blob);
       const a = $('shot-link');
@@ -73,4 +85,17 @@ export class ScreenshotPanel {
       btn.textContent = 'Save PNG';
     }
   }
+}
+
+/** The PNG over an opaque `colour` (a new PNG), or the PNG itself for null (transparent). */
+export async function composite(png, colour) {
+  if (!colour) return png;
+  const bitmap = await createImageBitmap(png, { premultiplyAlpha: 'premultiply', colorSpaceConversion: 'none' });
+  const canvas = new OffscreenCanvas(bitmap.width, bitmap.height);
+  const g = canvas.getContext('2d');
+  g.fillStyle = colour;
+  g.fillRect(0, 0, bitmap.width, bitmap.height);
+  g.drawImage(bitmap, 0, 0);
+  bitmap.close();
+  return canvas.convertToBlob({ type: 'image/png' });
 }
