@@ -34,11 +34,12 @@ import numpy as np
 
 from .client import AsyncClient, Hello, Preset, SceneVersion, Subscription
 from .frames import Frame
+from .slices import SliceLink, SlicePanel
 
 #: The canvas colour; frames with alpha (PNG) are composited over it.
 BACKGROUND = (16, 16, 20)
 #: The render options the side panel edits (their choices and defaults come from server.hello).
-PANEL_RENDER = ("renderer", "compositing", "step", "shading")
+PANEL_RENDER = ("renderer", "compositing", "step", "shading", "illumination", "output")
 POLL_MS = 15
 RESIZE_DEBOUNCE_MS = 250
 Size = tuple[int, int]
@@ -229,7 +230,8 @@ class Link:
     Events are tuples: ``("connected", hello, datasets, presets)``, ``("opened", key, info,
     scene, preset)``, ``("updated", scene_version, more_pending)``, ``("frame", ppm, header,
     latency_ms)``, ``("gl", text)``, ``("saved", path, frame)``, ``("progress", phase, done,
-    total)`` while an upload runs, ``("cancelled", name)``, ``("error", text)``.
+    total)`` while an upload runs, ``("cancelled", name)``, ``("error", text)``; from the slice views
+    (slices.py) ``("slice", name, ppm, header)``, ``("crosshair", point)``, ``("window", window)``.
     """
 
     def __init__(self, url: str, token: str | None, events: queue.Queue, fmt: str = "jpeg") -> None:
@@ -253,6 +255,9 @@ class Link:
         self._upload: Future | None = None
         #: scene version of the newest answered scene.update (frames showing it carry it)
         self.version = 0
+        #: the axial, coronal and sagittal views (slices.py) and server.hello's orientation
+        self.slices = SliceLink(events, frame_to_ppm)
+        self.orientation: dict[str, Any] = {}
 
     # Called from the Tk thread --------------------------------------------------------------
     def start(self) -> None:
@@ -307,6 +312,7 @@ class Link:
         hello = await self.client.hello("volserve_client.viewer")
         self.max_side = int(hello.limits.get("max_image_side", self.max_side))
         self._gl_known = bool(hello.capabilities.get("gl", {}).get("renderer"))
+        self.orientation = hello.capabilities.get("orientation") or {}
         datasets = await self.client.list_volumes()
         self.presets = await self.client.tf_presets()
         self.events.put(("connected", hello, datasets, self.presets))
@@ -338,6 +344,7 @@ class Link:
         self.version = scene.version or 0
         self.events.put(("opened", key, vol.info, scene.scene, preset or ""))
         await self._subscribe(size)
+        await self.slices.open(self.client, vol.id, info, self.orientation)
 
     async def _upload_files(self, paths: list[Path], size: Size, raw: dict[str, Any] | None) -> None:
         assert self.client is not None and self._lock is not None
@@ -360,6 +367,7 @@ class Link:
     async def _teardown(self) -> None:
         """Drop the old stream, scene and volume; stale ids are not worth an error."""
         assert self.client is not None
+        await self.slices.close()
         steps: list[Coroutine[Any, Any, None]] = []
         if self._sub is not None:
             steps.append(self._sub.close())
@@ -570,11 +578,24 @@ class ViewerApp:
         self.step_scale.pack(fill="x", pady=(0, 8))
         ttk.Checkbutton(side, text="Shading", variable=self.shading_var,
                         command=lambda: self._set_render(shading=bool(self.shading_var.get()))).pack(anchor="w")
+        # Illumination model and output (server.hello illumination_models / outputs; thesis ch. 4).
+        self.model_var, self.output_var = tk.StringVar(), tk.StringVar()
+        ttk.Label(side, text="Illumination").pack(anchor="w", pady=(8, 0))
+        self.model_box = ttk.Combobox(side, textvariable=self.model_var, state="readonly", width=26)
+        self.model_box.pack(fill="x")
+        self.model_box.bind("<<ComboboxSelected>>", lambda e: self.set_illumination(self.model_var.get()))
+        ttk.Label(side, text="Show").pack(anchor="w")
+        self.output_box = ttk.Combobox(side, textvariable=self.output_var, state="readonly", width=26)
+        self.output_box.pack(fill="x", pady=(0, 8))
+        self.output_box.bind("<<ComboboxSelected>>", lambda e: self._set_render(output=self.output_var.get()))
         ttk.Label(side, text="drag: orbit · right-drag: pan\nwheel: zoom · s: screenshot\nu: upload a file",
                   foreground="#777").pack(anchor="w", pady=(16, 0))
         # The status line: stats, then messages and errors. width=1: changing text never resizes the window.
         bar = ttk.Frame(r, padding=(6, 2))
-        bar.grid(row=1, column=0, columnspan=2, sticky="ew")
+        bar.grid(row=1, column=0, columnspan=3, sticky="ew")
+        # Axial, coronal and sagittal views beside the side panel (slices.py).
+        self.slice_panel = SlicePanel(r, self.link.submit, self.link.slices)
+        self.slice_panel.frame.grid(row=0, column=2, sticky="ns", padx=(0, 8), pady=8)
         bar.columnconfigure(0, weight=1)
         self.status_var, self.message_var = tk.StringVar(value="connecting…"), tk.StringVar()
         ttk.Label(bar, textvariable=self.status_var, width=1).grid(row=0, column=0, sticky="ew")
@@ -635,6 +656,8 @@ class ViewerApp:
             self.presets = {p.name: p for p in presets}
             self.preset_box.configure(values=list(self.presets))
             self.renderer_box.configure(values=[r.name for r in hello.renderers])
+            self.model_box.configure(values=list(hello.capabilities.get("illumination_models", [])))
+            self.output_box.configure(values=list(hello.capabilities.get("outputs", [])))
             self._adopt_render(hello.defaults.get("render") or {})
             keys = [d["path"] for d in datasets.datasets] + [f"synthetic:{s['kind']}" for s in datasets.synthetic]
             self.dataset_box.configure(values=keys)
@@ -660,6 +683,10 @@ class ViewerApp:
             self._show_progress(*ev[1:])
         elif kind == "cancelled":
             self.show_message(f"upload of {ev[1]} cancelled", error=False)
+        elif kind == "slice":
+            self.slice_panel.show(ev[1], ev[2])
+        elif kind in ("crosshair", "window"):
+            self.slice_panel.draw_crosshair()
         elif kind == "gl":
             self.gl = ev[1]
         elif kind == "saved":
@@ -783,6 +810,18 @@ class ViewerApp:
         if "step" in self.render:
             self.step_var.set(float(self.render["step"]))
         self.shading_var.set(bool(self.render.get("shading", False)))
+        ill = self.render.get("illumination") or {}
+        self.model_var.set(ill.get("model", "") if self.render.get("shading") else "none")
+        self.output_var.set(self.render.get("output", "color"))
+
+    def set_illumination(self, model: str) -> None:
+        """Pick the lighting model; a lit one turns shading on (the server would too)."""
+        ill = {**(self.render.get("illumination") or {}), "model": model}
+        changes: dict[str, Any] = {"illumination": ill}
+        if model != "none":
+            changes["shading"] = True
+            self.shading_var.set(True)
+        self._set_render(**changes)
 
     def _set_render(self, **changes: Any) -> None:
         changes = {k: v for k, v in changes.items() if self.render.get(k) != v}

@@ -105,14 +105,14 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from .render.camera import Camera, framing_camera
+    from .render.camera import Camera, view_camera
     from .render.encode import write_image
     from .render.renderer import Renderer
     from .render.scene import Scene
 
     vol = volume_from_arg(args.volume)
     w, h = _size(args.size)
-    cam = framing_camera(vol.extent, projection="orthographic" if args.ortho else "perspective")
+    cam = view_camera(vol.extent, vol.direction, projection="orthographic" if args.ortho else "perspective")
     parts: dict = {"render": {}}
     cam_json = _json_arg(args.camera)
     if cam_json:
@@ -161,6 +161,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "render":
         from .bench.render import main as bench_render
         return bench_render(args)
+    if args.what == "light":
+        from .bench.light import main as bench_light
+        return bench_light(args)
     if args.what == "shading":
         from .bench.shading import main as bench_shading
         return bench_shading(args)
@@ -213,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(fn=cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks: speed against error")
-    b.add_argument("what", choices=["render", "shading", "serve", "splat"])
+    b.add_argument("what", choices=["render", "shading", "serve", "light", "splat"])
     b.add_argument("--json", action="store_true", help="JSON Lines output")
     b.add_argument("--dataset", action="append", help="path or synthetic:KIND[:SIZE] (repeatable)")
     b.add_argument("--sizes", default="256,512")
@@ -235,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--step", type=float, default=1.0, help="bench splat: render.step of every renderer")
     b.add_argument("--ert", type=float, default=0.002, help="bench splat: render.ert (termination, culling)")
     b.add_argument("--shading", action="store_true", help="bench splat: shaded samples")
+    b.add_argument("--parts", default=None, help="bench light: comma-separated sat,terms,frames (default all)")
+    b.add_argument("--points", type=int, default=400, help="bench light: cache points compared with the dense reference")
+    b.add_argument("--frame-size", type=int, default=256, help="bench light: frame edge in pixels")
     b.set_defaults(fn=cmd_bench)
     return p
 

@@ -25,11 +25,13 @@ import { PresetPicker } from './presets.js';
 import { ScreenshotPanel } from './screenshot.js';
 import { UploadPanel } from './upload.js';
 import { MaterialPanel } from './material.js';
+import { IlluminationPanel } from './illumination.js';
 import { CropHandles } from './cropbox.js';
 import { Shortcuts } from './shortcuts.js';
 import { SliceViews } from './slices.js';
 import { OrientationOverlay } from './orientation.js';
 import { foldableSections } from './panels.js';
+import { JobsPanel } from './jobs.js';
 
 const STREAM_MAX_SIDE = 1024; // cap on the streamed frame size (device pixels): bandwidth and server time
 const RESIZE_SETTLE_MS = 200;
@@ -117,7 +119,14 @@ class App {
       onInfo: (text) => this.messages.show(text, 'info'),
       onError: (e, context) => (context ? this._error(e, context) : this.messages.show(String(e), 'error')),
     });
+    this.jobsPanel = new JobsPanel({
+      root: $('jobs'), rpc: () => this.connection.rpc, dataset: () => this.dataset,
+      apply: (tf, ds) => this._applyFoundTf(tf, ds),
+      onError: (e, context) => this._error(e, context),
+      onInfo: (text) => this.messages.show(text, 'info'),
+    });
     this.material = new MaterialPanel({ box: $('material'), onChange: (patch, opts) => this._renderEdited(patch, opts) });
+    this.illumination = new IlluminationPanel({ box: $('illumination'), onChange: (patch, opts) => this._renderEdited(patch, opts) });
     this.cropHandles = new CropHandles({
       stage: document.querySelector('.stage'), view: $('view'), camera: () => this.camera, button: $('crop-handles'),
       extent: () => volumeExtent(this.session.info), crop: () => this.clipPanel.cropBox,
@@ -217,6 +226,7 @@ class App {
     this.caps = new Capabilities(hello.capabilities || {});
     this._applyCapabilities(this.caps);
     this.session.attach(rpc);
+    this.jobsPanel.attach(rpc).catch((e) => this._error(e, 'Could not list the searches'));
     const [list, presets] = await Promise.all([rpc.call('volume.list', {}), rpc.call('tf.presets', {})]);
     this.datasets.fill(list, this.dataset);
     this.presetPicker.fill(presets.presets || [], this.presetName);
@@ -245,7 +255,9 @@ class App {
     this.slices.setCapabilities(caps);
     this.tfEditor.setCapabilities(caps);
     this.lights.setCapabilities(caps);
+    this.illumination.setCapabilities(caps);
     this.screenshot.setLimits(caps);
+    this.jobsPanel.setCapabilities(caps);
     this.upload.setCapabilities(caps);
     this.viewer.maxSide = Math.min(STREAM_MAX_SIDE, caps.limit('max_image_side'));
     this.viewer.maxPixels = caps.limit('max_image_pixels');
@@ -283,6 +295,7 @@ class App {
       }
       if (!info) return;
       this.dataset = ds;
+      this.jobsPanel.datasetChanged();
       showVolumeInfo(info);
       await this._presetsFor(info);
       this.tfEditor.setHistogram(info.histogram, info.value_range);
@@ -373,6 +386,7 @@ class App {
   _showRender() {
     this.renderControls.show(this.render);
     this.material.show(this.render);
+    this.illumination.show(this.render);
     this.clipPanel.setRender(this.render);
     this.lights.setShading(Boolean(this.render && this.render.shading));
   }
@@ -492,6 +506,18 @@ class App {
     a.remove();
     setTimeout(() => URL.revokeObjectURL(url), 60000);
     this.messages.show(`Saved the TF as ${res.filename}.`, 'info');
+  }
+
+  /** A TF a search found (jobs.js), on the dataset it was found for (opened first if another one is shown). */
+  async _applyFoundTf(tf, ds) {
+    if (ds && (ds.path || ds.synthetic) && datasetKey(ds) !== datasetKey(this.dataset)) {
+      await this._openDataset(ds, { keepView: false });
+    }
+    if (!this.session.live) return;
+    this.presetName = '';
+    this.presetPicker.show('');
+    this.tfEditor.setTF(clone(tf));
+    this._tfEdited(clone(tf), {});
   }
 
   /** scene.update with one preset: the server expands its TF and render options and answers with them. */

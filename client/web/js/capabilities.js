@@ -1,6 +1,7 @@
 // What this server offers, read from server.hello's capabilities (proto/README.md): the
 // page's only source of enumerations (renderers and their compositing forms, compositing
-// names, colormaps, basis forms and their parameters, presets, light types and spaces) and
+// names, colormaps, basis forms and their parameters, presets, light types and spaces,
+// illumination models and outputs) and
 // of defaults (render options, the default light and lights, the first TF). Nothing in the
 // page repeats a server table: a renderer or colormap the server adds shows up by itself.
 
@@ -28,6 +29,8 @@ export class Capabilities {
     this.synthetic = names(caps.synthetic);
     this.lightTypes = names(caps.light_types);
     this.lightSpaces = names(caps.light_spaces);
+    this.illuminationModels = names(caps.illumination_models);
+    this.outputs = names(caps.outputs);
     this.formats = names(caps.formats);
     this.limits = isObject(caps.limits) ? caps.limits : {};
     this.defaults = isObject(caps.defaults) ? caps.defaults : {};

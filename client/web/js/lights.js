@@ -1,8 +1,10 @@
 // The "Lights" panel: the scene's lights as the server holds them (ids from the server), add
 // one of each type the server offers up to limits.max_lights, select one to move it (a
-// directional light by two angles or on the sphere, a point light by its position), colour it,
-// set its intensity and space (world or camera), or delete it. Every edit hands the whole list
-// to onChange: scene.update replaces `lights` whole (proto/README.md).
+// directional light by two angles or on the sphere, a point light by its position, a spot by
+// both), colour it, set its intensity and space (world or camera), whether it casts shadows and
+// its soft-shadow cone (half aperture), a spot's beam and falloff, an area light's size, or
+// delete it. Every edit hands the whole list to onChange: scene.update replaces `lights` whole
+// (proto/README.md).
 
 import { DirectionSphere, anglesOfDirection, directionFromAngles, toView, fromView,
   cameraToWorldPoint, worldToCameraPoint } from './lightsphere.js';
@@ -104,9 +106,19 @@ export class LightsPanel {
     const space = light.space || 'camera';
     if (type === 'directional') {
       light.direction = normalize(fromView(NEW_FROM.map((c) => -c), space, basis)).map(r6);
-    } else if (type === 'point') {
+    } else {
+      // point, spot, area: above and right of the eye; a spot aims at the volume's centre, an area
+      // light faces the eye (its edges along the view's right and up), both set up in camera space.
       const p = NEW_POINT.map((c) => c * this.size());
-      light.position = (space === 'world' ? cameraToWorldPoint(p, eye, basis) : p).map(r6);
+      const made = { ...light, space: 'camera', position: p.map(r6) };
+      if (type === 'spot') made.direction = normalize(worldToCameraPoint([0, 0, 0], eye, basis).map((c, i) => c - p[i])).map(r6);
+      if (type === 'area') {
+        const e = 0.3 * this.size();
+        made.edge_u = [r6(e), 0, 0];
+        made.edge_v = [0, r6(e), 0];
+      }
+      this._setSpace(made, space);
+      Object.assign(light, made);
     }
     this.pendingAdd = new Set(this.lights.map((l) => l.id));
     this.lights.push(light);
@@ -142,6 +154,9 @@ export class LightsPanel {
     if (Array.isArray(l.position)) {
       l.position = (space === 'world' ? cameraToWorldPoint(l.position, eye, basis) : worldToCameraPoint(l.position, eye, basis)).map(r6);
     }
+    for (const k of ['edge_u', 'edge_v']) {
+      if (Array.isArray(l[k])) l[k] = fromView(toView(l[k], l.space, basis), space, basis).map(r6);
+    }
     l.space = space;
   }
 
@@ -165,6 +180,21 @@ export class LightsPanel {
     intensity.addEventListener('input', () => this._edit((l) => { l.intensity = r6(Number(intensity.value)); }, true));
     intensity.addEventListener('change', () => this._edit((l) => { l.intensity = r6(Number(intensity.value)); }, false));
     this.q('#light-space').addEventListener('change', (e) => this._edit((l) => this._setSpace(l, e.target.value), false));
+    this.q('#light-shadows').addEventListener('change', (e) => this._edit((l) => { l.shadows = e.target.checked; }, false));
+    const slider = (id, set) => {
+      const input = this.q(id);
+      input.addEventListener('input', () => this._edit((l) => set(l, Number(input.value)), true));
+      input.addEventListener('change', () => this._edit((l) => set(l, Number(input.value)), false));
+    };
+    slider('#light-cone', (l, v) => { l.cone_angle = r6(v); });
+    slider('#light-spot-angle', (l, v) => { l.spot_angle = r6(v); });
+    slider('#light-spot-falloff', (l, v) => { l.spot_falloff = r6(v); });
+    slider('#light-area-size', (l, v) => {
+      const len = v * this.size();
+      for (const k of ['edge_u', 'edge_v']) {
+        if (Array.isArray(l[k])) l[k] = normalize(l[k]).map((c) => r6(c * len));
+      }
+    });
   }
 
   _showSphere(l) {
@@ -254,6 +284,24 @@ export class LightsPanel {
     const space = this.q('#light-space');
     if (l.space && ![...space.options].some((o) => o.value === l.space)) space.add(new Option(l.space, l.space));
     space.value = l.space || '';
+    this.q('#light-shadows').checked = Boolean(l.shadows);
+    this._out('#light-cone', Number(l.cone_angle ?? 0));
+    this.q('#light-cone-row').hidden = !l.shadows;
+    this.q('#light-spot').hidden = l.type !== 'spot';
+    if (l.type === 'spot') {
+      this._out('#light-spot-angle', Number(l.spot_angle ?? 30));
+      this._out('#light-spot-falloff', Number(l.spot_falloff ?? 0.25));
+    }
+    this.q('#light-area').hidden = l.type !== 'area';
+    if (l.type === 'area' && Array.isArray(l.edge_u)) this._out('#light-area-size', Math.hypot(...l.edge_u) / (this.size() || 1));
+    if (l.type === 'spot') this.q('#light-angles-hint').textContent = 'Where the beam comes from (it points the opposite way).';
+  }
+
+  /** A slider and its readout. */
+  _out(sel, v) {
+    if (!Number.isFinite(v)) return;
+    this._setValue(sel, String(v));
+    this.q(`${sel}-out`).value = v.toFixed(v >= 10 ? 0 : 2);
   }
 
   /** Set an input's value unless the person is typing in it. */

@@ -7,6 +7,14 @@ const isObject = (v) => v !== null && typeof v === 'object' && !Array.isArray(v)
 export function mergeRender(a, b) {
   const out = { ...a, ...b };
   for (const k of ['interactive', 'material']) if (isObject(a[k]) && isObject(b[k])) out[k] = { ...a[k], ...b[k] };
+  // render.illumination nests one level more (ao, soft_shadows, shadow_rays merge field by field).
+  if (isObject(a.illumination) && isObject(b.illumination)) {
+    const ill = { ...a.illumination, ...b.illumination };
+    for (const k of ['ao', 'soft_shadows', 'shadow_rays']) {
+      if (isObject(a.illumination[k]) && isObject(b.illumination[k])) ill[k] = { ...a.illumination[k], ...b.illumination[k] };
+    }
+    out.illumination = ill;
+  }
   return out;
 }
 

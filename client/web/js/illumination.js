@@ -1,0 +1,126 @@
+// The illumination model and its light cache (render.illumination, render.output; thesis ch. 4):
+// none / phong / phong_shadows / extinction from server.hello's illumination_models, ambient
+// occlusion (enabled, radius, shells) and colour bleeding, the soft-shadow cone's sampling, the
+// shadow rays' sampling and the light-cache resolution, and what the frame shows (outputs: the
+// colour, or the first light's shadow factor, or the AO factor alone). Values shown are the
+// scene's as the server normalised them; every edit is a partial render patch.
+
+const el = (tag, props = {}, ...children) => {
+  const node = Object.assign(document.createElement(tag), props);
+  node.append(...children.filter(Boolean));
+  return node;
+};
+
+const ABOUT = {
+  none: 'Unlit: the TF colours as they are.',
+  phong: 'Blinn–Phong over the lights.',
+  phong_shadows: 'Phong, and hard shadow rays for every light with shadows on.',
+  extinction: 'Ambient occlusion (and colour bleeding) for the ambient light, a soft-shadow cone for every light with shadows on (thesis Eq. 4.8).',
+};
+
+//: Sliders: [path in render.illumination, label, min, max, step, shown for these models].
+const SLIDERS = [
+  [['ao', 'radius'], 'AO radius (voxels)', 0.5, 32, 0.5, ['extinction']],
+  [['ao', 'shells'], 'AO shells', 1, 16, 1, ['extinction']],
+  [['soft_shadows', 'samples_per_unit'], 'Cone cuboids / unit', 2, 200, 1, ['extinction']],
+  [['soft_shadows', 'growth'], 'Cone growth', 0, 0.5, 0.01, ['extinction']],
+  [['shadow_rays', 'samples_per_unit'], 'Shadow-ray samples / unit', 10, 1000, 10, ['phong_shadows']],
+  [['cache_scale'], 'Light-cache cells / voxel', 0.05, 1, 0.05, ['phong_shadows', 'extinction']],
+];
+
+const get = (obj, path) => path.reduce((o, k) => (o && typeof o === 'object' ? o[k] : undefined), obj);
+const nest = (path, v) => path.reduceRight((acc, k) => ({ [k]: acc }), v);
+const fmt = (v) => (Math.abs(v) >= 10 ? v.toFixed(0) : v.toFixed(2));
+
+export class IlluminationPanel {
+  /** @param {{box: HTMLElement, onChange: (patch: object, opts: {interacting: boolean}) => void}} deps */
+  constructor({ box, onChange }) {
+    this.onChange = onChange;
+    this.render = null;
+    this.model = el('select', { id: 'illum-model' });
+    this.output = el('select', { id: 'render-output', title: 'color, or one lighting term alone: the first light\'s shadow factor, or the ambient occlusion factor' });
+    this.about = el('p', { className: 'readout', id: 'illum-about' });
+    this.ao = el('input', { type: 'checkbox', id: 'ao-enabled' });
+    this.bleeding = el('input', { type: 'checkbox', id: 'bleeding' });
+    this.checks = el('div', { className: 'row checks' },
+      el('label', {}, this.ao, ' ambient occlusion'), el('label', {}, this.bleeding, ' colour bleeding'));
+    this.sliders = SLIDERS.map(([path, label, min, max, step, models]) => {
+      const id = `illum-${path.join('-').replace(/_/g, '-')}`;
+      const input = el('input', { type: 'range', id, min, max, step });
+      const out = el('output', { htmlFor: id });
+      const row = el('div', { className: 'row slider' }, el('label', { htmlFor: id, textContent: label }), input, out);
+      const send = (interacting) => {
+        out.value = fmt(Number(input.value));
+        this._send({ illumination: nest(path, Number(input.value)) }, interacting);
+      };
+      input.addEventListener('input', () => send(true));
+      input.addEventListener('change', () => send(false));
+      return { path, input, out, row, models };
+    });
+    this.model.addEventListener('change', () => {
+      const model = this.model.value;
+      // A lit model needs shading on; "none" leaves the switch as it is (it is unlit either way).
+      this._send(model === 'none' ? { illumination: { model } } : { shading: true, illumination: { model } }, false);
+    });
+    this.output.addEventListener('change', () => this._send({ output: this.output.value }, false));
+    this.ao.addEventListener('change', () => this._send({ illumination: { ao: { enabled: this.ao.checked } } }, false));
+    this.bleeding.addEventListener('change', () => this._send({ illumination: { bleeding: this.bleeding.checked } }, false));
+    box.append(el('h3', { textContent: 'Illumination' }),
+      el('div', { className: 'row' }, el('label', { htmlFor: 'illum-model', textContent: 'Model' }), this.model),
+      this.about, this.checks, ...this.sliders.map((s) => s.row),
+      el('div', { className: 'row' }, el('label', { htmlFor: 'render-output', textContent: 'Show' }), this.output));
+  }
+
+  /** The models and outputs the server offers (server.hello). */
+  setCapabilities(caps) {
+    this.model.replaceChildren(...caps.illuminationModels.map((m) => {
+      const o = new Option(m.replace('_', ' + '), m);
+      o.title = ABOUT[m] || '';
+      return o;
+    }));
+    this.output.replaceChildren(...caps.outputs.map((o) => new Option(o, o)));
+    if (!this.render && caps.defaultRender()) this.show(caps.defaultRender());
+  }
+
+  /** Show the scene's render options (does not call onChange). */
+  show(render) {
+    if (!render || !render.illumination) return;
+    this.render = JSON.parse(JSON.stringify(render));
+    const ill = this.render.illumination;
+    const model = render.shading ? ill.model : 'none';
+    this._select(this.model, model);
+    this._select(this.output, render.output || 'color');
+    this.about.textContent = (ABOUT[model] || '') + (render.shading ? '' : ' (shading is off)');
+    this.ao.checked = Boolean(ill.ao && ill.ao.enabled);
+    this.bleeding.checked = Boolean(ill.bleeding);
+    this.checks.hidden = model !== 'extinction';
+    for (const s of this.sliders) {
+      const v = Number(get(ill, s.path));
+      s.row.hidden = !s.models.includes(model);
+      if (!Number.isFinite(v)) continue;
+      if (v > Number(s.input.max)) s.input.max = String(v);
+      if (v < Number(s.input.min)) s.input.min = String(v);
+      s.input.value = String(v);
+      s.out.value = fmt(v);
+    }
+    const lit = ['extinction', 'alpha_corrected', 'alpha_first_order', 'alpha'].includes(render.compositing);
+    this.output.disabled = !lit;
+    this.output.title = lit ? 'color, or one lighting term alone' : 'lighting terms need a compositing form that lights samples';
+  }
+
+  _send(patch, interacting) {
+    if (!this.render) return;
+    const r = this.render;
+    const ill = { ...r.illumination, ...(patch.illumination || {}) };
+    for (const k of ['ao', 'soft_shadows', 'shadow_rays']) {
+      if (patch.illumination && patch.illumination[k]) ill[k] = { ...r.illumination[k], ...patch.illumination[k] };
+    }
+    this.show({ ...r, ...patch, illumination: ill });   // sliders and rows follow at once; the server's answer wins
+    this.onChange(patch, { interacting });
+  }
+
+  _select(sel, v) {
+    if (![...sel.options].some((o) => o.value === v)) sel.add(new Option(v, v));
+    sel.value = v;
+  }
+}
