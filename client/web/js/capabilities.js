@@ -31,6 +31,7 @@ export class Capabilities {
     this.lightSpaces = names(caps.light_spaces);
     this.illuminationModels = names(caps.illumination_models);
     this.outputs = names(caps.outputs);
+    this.illumination = isObject(caps.illumination) ? caps.illumination : {}; // model -> {description, uses}
     this.formats = names(caps.formats);
     this.limits = isObject(caps.limits) ? caps.limits : {};
     this.defaults = isObject(caps.defaults) ? caps.defaults : {};

@@ -11,21 +11,15 @@ const el = (tag, props = {}, ...children) => {
   return node;
 };
 
-const ABOUT = {
-  none: 'Unlit: the TF colours as they are.',
-  phong: 'Blinn–Phong over the lights.',
-  phong_shadows: 'Phong, and hard shadow rays for every light with shadows on.',
-  extinction: 'Ambient occlusion (and colour bleeding) for the ambient light, a soft-shadow cone for every light with shadows on (thesis Eq. 4.8).',
-};
-
-//: Sliders: [path in render.illumination, label, min, max, step, shown for these models].
+//: Sliders: [path in render.illumination, label, min, max, step]. A row shows while the model in
+//: use reads its first field (server.hello capabilities.illumination[model].uses).
 const SLIDERS = [
-  [['ao', 'radius'], 'AO radius (voxels)', 0.5, 32, 0.5, ['extinction']],
-  [['ao', 'shells'], 'AO shells', 1, 16, 1, ['extinction']],
-  [['soft_shadows', 'samples_per_unit'], 'Cone cuboids / unit', 2, 200, 1, ['extinction']],
-  [['soft_shadows', 'growth'], 'Cone growth', 0, 0.5, 0.01, ['extinction']],
-  [['shadow_rays', 'samples_per_unit'], 'Shadow-ray samples / unit', 10, 1000, 10, ['phong_shadows']],
-  [['cache_scale'], 'Light-cache cells / voxel', 0.05, 1, 0.05, ['phong_shadows', 'extinction']],
+  [['ao', 'radius'], 'AO radius (voxels)', 0.5, 32, 0.5],
+  [['ao', 'shells'], 'AO shells', 1, 16, 1],
+  [['soft_shadows', 'samples_per_unit'], 'Cone cuboids / unit', 2, 200, 1],
+  [['soft_shadows', 'growth'], 'Cone growth', 0, 0.5, 0.01],
+  [['shadow_rays', 'samples_per_unit'], 'Shadow-ray samples / unit', 10, 1000, 10],
+  [['cache_scale'], 'Light-cache cells / voxel', 0.05, 1, 0.05],
 ];
 
 const get = (obj, path) => path.reduce((o, k) => (o && typeof o === 'object' ? o[k] : undefined), obj);
@@ -44,7 +38,8 @@ export class IlluminationPanel {
     this.bleeding = el('input', { type: 'checkbox', id: 'bleeding' });
     this.checks = el('div', { className: 'row checks' },
       el('label', {}, this.ao, ' ambient occlusion'), el('label', {}, this.bleeding, ' colour bleeding'));
-    this.sliders = SLIDERS.map(([path, label, min, max, step, models]) => {
+    this.info = {};
+    this.sliders = SLIDERS.map(([path, label, min, max, step]) => {
       const id = `illum-${path.join('-').replace(/_/g, '-')}`;
       const input = el('input', { type: 'range', id, min, max, step });
       const out = el('output', { htmlFor: id });
@@ -55,13 +50,10 @@ export class IlluminationPanel {
       };
       input.addEventListener('input', () => send(true));
       input.addEventListener('change', () => send(false));
-      return { path, input, out, row, models };
+      return { path, input, out, row };
     });
-    this.model.addEventListener('change', () => {
-      const model = this.model.value;
-      // A lit model needs shading on; "none" leaves the switch as it is (it is unlit either way).
-      this._send(model === 'none' ? { illumination: { model } } : { shading: true, illumination: { model } }, false);
-    });
+    // The server turns shading on when a lit model is chosen without saying shading.
+    this.model.addEventListener('change', () => this._send({ illumination: { model: this.model.value } }, false));
     this.output.addEventListener('change', () => this._send({ output: this.output.value }, false));
     this.ao.addEventListener('change', () => this._send({ illumination: { ao: { enabled: this.ao.checked } } }, false));
     this.bleeding.addEventListener('change', () => this._send({ illumination: { bleeding: this.bleeding.checked } }, false));
@@ -73,9 +65,10 @@ export class IlluminationPanel {
 
   /** The models and outputs the server offers (server.hello). */
   setCapabilities(caps) {
+    this.info = caps.illumination;
     this.model.replaceChildren(...caps.illuminationModels.map((m) => {
       const o = new Option(m.replace('_', ' + '), m);
-      o.title = ABOUT[m] || '';
+      o.title = (this.info[m] && this.info[m].description) || '';
       return o;
     }));
     this.output.replaceChildren(...caps.outputs.map((o) => new Option(o, o)));
@@ -87,25 +80,25 @@ export class IlluminationPanel {
     if (!render || !render.illumination) return;
     this.render = JSON.parse(JSON.stringify(render));
     const ill = this.render.illumination;
-    const model = render.shading ? ill.model : 'none';
+    const model = ill.model;
+    const info = this.info[model] || { description: '', uses: [] };
+    const uses = render.shading ? info.uses : [];
     this._select(this.model, model);
-    this._select(this.output, render.output || 'color');
-    this.about.textContent = (ABOUT[model] || '') + (render.shading ? '' : ' (shading is off)');
+    if (render.output !== undefined) this._select(this.output, render.output);
+    this.about.textContent = render.shading ? info.description : 'Shading is off: nothing is lit.';
     this.ao.checked = Boolean(ill.ao && ill.ao.enabled);
     this.bleeding.checked = Boolean(ill.bleeding);
-    this.checks.hidden = model !== 'extinction';
+    this.ao.parentElement.hidden = !uses.includes('ao');
+    this.bleeding.parentElement.hidden = !uses.includes('bleeding');
     for (const s of this.sliders) {
       const v = Number(get(ill, s.path));
-      s.row.hidden = !s.models.includes(model);
+      s.row.hidden = !uses.includes(s.path[0]);
       if (!Number.isFinite(v)) continue;
       if (v > Number(s.input.max)) s.input.max = String(v);
       if (v < Number(s.input.min)) s.input.min = String(v);
       s.input.value = String(v);
       s.out.value = fmt(v);
     }
-    const lit = ['extinction', 'alpha_corrected', 'alpha_first_order', 'alpha'].includes(render.compositing);
-    this.output.disabled = !lit;
-    this.output.title = lit ? 'color, or one lighting term alone' : 'lighting terms need a compositing form that lights samples';
   }
 
   _send(patch, interacting) {

@@ -25,6 +25,16 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 MODELS: tuple[str, ...] = ("none", "phong", "phong_shadows", "extinction")
+#: Per model: a line for people, and the ``render.illumination`` fields it reads (server.hello
+#: capabilities.illumination, so clients show exactly the knobs that act).
+MODEL_INFO: dict[str, tuple[str, tuple[str, ...]]] = {
+    "none": ("Unlit: the TF colours as they are.", ()),
+    "phong": ("Blinn-Phong over the lights.", ()),
+    "phong_shadows": ("Phong, and hard shadow rays for every light with shadows on.", ("shadow_rays", "cache_scale")),
+    "extinction": ("Ambient occlusion (and colour bleeding) for the ambient light, a soft-shadow cone for every "
+                   "light with shadows on (thesis Eq. 4.8).", ("ao", "bleeding", "soft_shadows", "cache_scale")),
+}
+assert tuple(MODEL_INFO) == MODELS
 #: ``render.output``: colour, or one lighting term alone composited with the colour's weights.
 OUTPUTS: tuple[str, ...] = ("color", "shadow", "ao")
 

@@ -7,7 +7,7 @@ import logging
 from ... import PROTOCOL_VERSION, __version__
 from ...render.camera import orientation_capabilities
 from ...render.options import COMPOSITING, RenderOptions
-from ...light.options import MODELS as ILLUMINATION_MODELS, OUTPUTS
+from ...light.options import MODEL_INFO, MODELS as ILLUMINATION_MODELS, OUTPUTS
 from ...render.renderers import RENDERERS
 from ...render.window import window_presets_json
 from ...render.scene import LIGHT_SPACES, LIGHT_TYPES, default_lights, default_tf_json
@@ -41,6 +41,7 @@ def capabilities(services: Services) -> dict:
         "light_types": list(LIGHT_TYPES),
         "light_spaces": list(LIGHT_SPACES),
         "illumination_models": list(ILLUMINATION_MODELS),
+        "illumination": {m: {"description": d, "uses": list(u)} for m, (d, u) in MODEL_INFO.items()},
         "outputs": list(OUTPUTS),
         "formats": list(FORMATS),
         "upload": upload_capabilities(),
@@ -64,7 +65,7 @@ def jobs_capabilities(services: Services) -> dict:
     from ...jobs import spec
     from ...search.algorithms import ALGORITHMS
     from ...search.space import SPACES
-    svc = services.jobs
+    svc = getattr(services, "jobs", None)
     workers = 0 if svc is None or getattr(svc, "executor", None) is None else svc.config.workers
     return {"kinds": list(spec.KINDS), "basis": list(SPACES), "algorithms": list(ALGORITHMS),
             "defaults": {k: v for k, v in spec.SearchJob(synthetic={"kind": "sphere"}).to_json().items()
