@@ -113,14 +113,14 @@ def test_dicom_folder_and_chunks_spanning_files(tmp_path):
 
     async def go(s):
         opened = await send(s, files)
-        return opened, voxels(s, opened), s.session.volumes[opened["id"]].spec
+        stored = sorted(p.name for p in Path(s.session.volumes[opened["id"]].spec["path"]).iterdir())
+        return opened, voxels(s, opened), stored
 
-    opened, got, spec = run(tmp_path, go, limits=Limits(upload_chunk_bytes=1024, max_message_bytes=1 << 20))
+    opened, got, stored = run(tmp_path, go, limits=Limits(upload_chunk_bytes=1024, max_message_bytes=1 << 20))
     assert sum(len(b) for _, b in files) > 3 * 1024
     assert opened["info"]["dims"] == [7, 6, 5] and opened["info"]["name"] == "scan"
     np.testing.assert_array_equal(got, DATA)
-    folder = Path(spec["path"])
-    assert sorted(p.name for p in folder.iterdir()) == sorted(n.split("/")[1] for n, _ in files)  # folders dropped
+    assert stored == sorted(n.split("/")[1] for n, _ in files)  # stored side by side, folders dropped
 
 
 def test_uploaded_volume_renders_and_its_files_go_with_it(tmp_path):
