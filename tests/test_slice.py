@@ -95,7 +95,7 @@ def test_oblique_plane_matches_trilinear_numpy(renderer, interpolation) -> None:
     o, d = pixel_points(cam, W, H)
     t = ((origin - o) @ normal) / (d @ normal)
     p = o + t[:, None] * d
-    half = v.extent / 2
+    half = v.extent / 2 + 0.5 * np.asarray(spacing)    # the edge voxels show whole
     inside = np.all(np.abs(p) <= half * (1 + 1e-4), axis=1)
     xi = p / np.array(spacing) + (np.array(v.dims) - 1) / 2
     if interpolation == "nearest":

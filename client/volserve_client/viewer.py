@@ -255,9 +255,9 @@ class Link:
         self._upload: Future | None = None
         #: scene version of the newest answered scene.update (frames showing it carry it)
         self.version = 0
-        #: the axial, coronal and sagittal views (slices.py) and server.hello's orientation
+        #: the axial, coronal and sagittal views (slices.py) and server.hello's capabilities
         self.slices = SliceLink(events, frame_to_ppm)
-        self.orientation: dict[str, Any] = {}
+        self.capabilities: dict[str, Any] = {}
 
     # Called from the Tk thread --------------------------------------------------------------
     def start(self) -> None:
@@ -312,7 +312,7 @@ class Link:
         hello = await self.client.hello("volserve_client.viewer")
         self.max_side = int(hello.limits.get("max_image_side", self.max_side))
         self._gl_known = bool(hello.capabilities.get("gl", {}).get("renderer"))
-        self.orientation = hello.capabilities.get("orientation") or {}
+        self.capabilities = dict(hello.capabilities)
         datasets = await self.client.list_volumes()
         self.presets = await self.client.tf_presets()
         self.events.put(("connected", hello, datasets, self.presets))
@@ -344,7 +344,7 @@ class Link:
         self.version = scene.version or 0
         self.events.put(("opened", key, vol.info, scene.scene, preset or ""))
         await self._subscribe(size)
-        await self.slices.open(self.client, vol.id, info, self.orientation)
+        await self.slices.open(self.client, vol.id, info, self.capabilities)
 
     async def _upload_files(self, paths: list[Path], size: Size, raw: dict[str, Any] | None) -> None:
         assert self.client is not None and self._lock is not None

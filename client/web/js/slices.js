@@ -1,5 +1,5 @@
 // Axial, coronal and sagittal slice views beside the 3D view (issue 11 item 2). Each view is
-// its own scene on the open volume with the server's `slice` renderer (render.slice, render.window)
+// its own scene on the open volume with the server's plane renderer (capabilities.slices: render.slice, render.window)
 // and its own frame subscription; an orthographic camera faces its plane. The three views share
 // a crosshair (the world point where their planes meet, also marked in the 3D view), a window
 // (right-drag; presets for CT in Hounsfield units from capabilities.windows) and a ruler.
@@ -164,21 +164,22 @@ class SliceView {
   /** The plane through the crosshair: render.slice. */
   slice() {
     return { origin: this.owner.cursor.map((v) => Math.round(v * 1e6) / 1e6), normal: this.basis().n,
-      axis: null, interpolation: this.owner.interpolation };
+      axis: null, ...(this.owner.interpolation ? { interpolation: this.owner.interpolation } : {}) };
   }
 
   renderPart() {
-    return { renderer: 'slice', compositing: 'average', slice: this.slice(), window: clone(this.owner.window),
+    const sc = this.owner.sliceCaps;
+    return { renderer: sc.renderer, compositing: sc.compositing[0], slice: this.slice(), window: clone(this.owner.window),
       interactive: { scale: 1 }, background: [0, 0, 0, 1] };
   }
 
-  /** World point under canvas pixel (x, y) (device pixels), on this view's plane. */
+  /** World point at canvas position (x, y) (device pixels, continuous: pixel i spans [i, i + 1]), on the plane. */
   worldAt(x, y) {
     const cam = this.camera();
     const { width, height } = this.size;
     const { n, right, up } = this.basis();
-    const u = (2 * (x + 0.5)) / width - 1;
-    const v = 1 - (2 * (y + 0.5)) / height;
+    const u = (2 * x) / width - 1;
+    const v = 1 - (2 * y) / height;
     const p = add(cam.target, add(scale(right, u * 0.5 * cam.height * (width / height)), scale(up, v * 0.5 * cam.height)));
     // Onto the plane through the crosshair.
     return add(p, scale(n, dot(sub(this.owner.cursor, p), n)));
@@ -192,6 +193,13 @@ class SliceView {
     const u = dot(d, right) / (0.5 * cam.height * (width / height));
     const v = dot(d, up) / (0.5 * cam.height);
     return [((u + 1) / 2) * width, ((1 - v) / 2) * height];
+  }
+
+  /** Page (CSS) coordinates of world point `p` on this view: where a pointer event would hit it. */
+  clientOf(p) {
+    const [x, y] = this.pixelOf(p);
+    const r = this.canvas.getBoundingClientRect();
+    return [r.left + (x / this.canvas.width) * r.width, r.top + (y / this.canvas.height) * r.height];
   }
 
   /** One voxel step along the normal: the spacing of the voxel axis closest to it. */
@@ -425,7 +433,8 @@ export class SliceViews {
     this.info = null;
     this.cursor = [0, 0, 0];
     this.window = { center: 0.5, width: 1 };
-    this.interpolation = 'linear';
+    this.interpolation = null; // capabilities.slices.interpolations[0] once known
+    this.sliceCaps = { renderer: null, compositing: [], interpolations: [] };
     this.rulerOn = false;
     this.shown = true;
     this.rpc = null;
@@ -461,7 +470,6 @@ export class SliceViews {
     this.presetSel.setAttribute('aria-label', 'Window preset');
     this.interpSel = el('select', { id: 'slice-interpolation', title: 'Slice interpolation' });
     this.interpSel.setAttribute('aria-label', 'Interpolation');
-    this.interpSel.append(new Option('linear', 'linear'), new Option('nearest', 'nearest'));
     this.wlOut = el('output', { id: 'slice-wl', className: 'slice-wl' });
     bar.append(
       el('label', { title: 'Show the axial, coronal and sagittal views' }, this.showBox, ' slices'),
@@ -495,6 +503,12 @@ export class SliceViews {
     this.views = o.views || {};
     if (o.labels) this.labels = o.labels;
     this.presets = (caps.raw && caps.raw.windows) || {};
+    const sc = (caps.raw && caps.raw.slices) || {};
+    this.sliceCaps = { renderer: sc.renderer || null, compositing: sc.compositing || [], interpolations: sc.interpolations || [] };
+    this.interpSel.replaceChildren(...this.sliceCaps.interpolations.map((m) => new Option(m, m)));
+    if (!this.sliceCaps.interpolations.includes(this.interpolation)) this.interpolation = this.sliceCaps.interpolations[0] || null;
+    this.interpSel.value = this.interpolation || '';
+    this.available = Boolean(this.sliceCaps.renderer);
   }
 
   /** The window presets that fit the volume: the HU ones only for CT in Hounsfield units. */
@@ -525,7 +539,7 @@ export class SliceViews {
     this._showWindow();
     this.list.forEach((v) => { v.zoom = 1; v.pan = [0, 0, 0]; v.ruler = null; });
     this._cursorMoved();
-    if (!this.shown) return;
+    if (!this.shown || !this.available) return;
     this.root.hidden = false;
     await Promise.all(this.list.map((v) => v.open(rpc, volumeId)));
     this.list.forEach((v) => v.drawOverlay());
@@ -626,7 +640,8 @@ export class SliceViews {
     if (!next || !this.rpc) return;
     this.probing = true;
     try {
-      const res = await this.rpc.call('volume.probe', { id: this.volumeId, points: [next.point], interpolation: this.interpolation });
+      const res = await this.rpc.call('volume.probe', { id: this.volumeId, points: [next.point],
+        ...(this.interpolation ? { interpolation: this.interpolation } : {}) });
       this.lastProbe = { view: next.view.plane.name, point: next.point, value: res.values[0], voxel: res.voxels[0], patient: res.patient[0] };
       this.showReadout(next.view, this.lastProbe);
     } catch (e) {

@@ -10,6 +10,7 @@ from ...render.options import COMPOSITING, RenderOptions
 from ...light.options import MODEL_INFO, MODELS as ILLUMINATION_MODELS, OUTPUTS
 from ...render.renderers import RENDERERS
 from ...render.window import window_presets_json
+from ...render.renderers.slice import capabilities as slice_capabilities
 from ...render.scene import LIGHT_SPACES, LIGHT_TYPES, default_lights, default_tf_json
 from ...tf import BASIS_KINDS, COLORMAPS, PRESETS, TransferFunction
 from ...tf.basis import BASIS_PARAMS
@@ -47,6 +48,7 @@ def capabilities(services: Services) -> dict:
         "upload": upload_capabilities(),
         "orientation": orientation_capabilities(),
         "windows": window_presets_json(),
+        "slices": slice_capabilities(),
         "limits": services.limits.to_json(),
         "gl": dict(getattr(services.backend, "info", {}) or {}),
         "notifications": list(NOTIFICATIONS),

@@ -39,7 +39,7 @@ RENDERERS: dict[str, RendererEntry] = {
         RendererEntry("splat_axis", splat_axis.DESCRIPTION, splat_axis.COMPOSITING, splat_axis.plan),
         RendererEntry("splat_view", splat_view.DESCRIPTION, splat_view.COMPOSITING, splat_view.plan),
         RendererEntry("splat_layered", splat_layered.DESCRIPTION, splat_layered.COMPOSITING, splat_layered.plan),
-        RendererEntry("slice", slice_plane.DESCRIPTION, slice_plane.COMPOSITING, slice_plane.plan),
+        RendererEntry(slice_plane.NAME, slice_plane.DESCRIPTION, slice_plane.COMPOSITING, slice_plane.plan),
     )
 }
 

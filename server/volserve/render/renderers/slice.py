@@ -20,7 +20,7 @@ import numpy as np
 
 from ..nodes import ProgramVariant, VolumeTexture
 from ..plan import FrameRequest, FullScreenTriangle, Pass, Plan, VolumeMeta, frame_size, sorted_defines
-from ..slice_options import AXES, MAX_SLAB_SAMPLES, SliceOptions
+from ..slice_options import AXES, INTERPOLATIONS, MAX_SLAB_SAMPLES, WINDOW_MODES, SliceOptions
 from ..transfer import reference_step
 from ..window import ColormapLut, window_for
 from . import common
@@ -28,10 +28,18 @@ from . import common
 if TYPE_CHECKING:
     from ..scene import Scene
 
+NAME = "slice"
 DESCRIPTION = ("slice: the volume on a plane (origin + normal, or voxel axis + index), nearest or trilinear, "
                "window/level and colormap or the TF; a thick slab by MIP, MinIP or average")
 #: A slab reduces its samples by one of these; a plane (thickness 0) is the same under all three.
 COMPOSITING = ("average", "mip", "minip")
+
+
+def capabilities() -> dict:
+    """``server.hello`` capabilities.slices: which renderer draws planes and its options' values,
+    so slice views (the page's, the desktop viewer's) hold no copy of them."""
+    return {"renderer": NAME, "compositing": list(COMPOSITING), "interpolations": list(INTERPOLATIONS),
+            "window_modes": list(WINDOW_MODES)}
 
 
 def plane_in_volume_frame(opts: SliceOptions, volume: VolumeMeta) -> tuple[np.ndarray, np.ndarray]:
@@ -54,6 +62,18 @@ def plane_in_world(opts: SliceOptions, volume: VolumeMeta) -> tuple[np.ndarray, 
     return rot @ point, rot @ n
 
 
+def whole_voxels(volume: VolumeMeta, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The box faces at the volume's outer voxel centres moved out by half a voxel, so a slice
+    shows its edge voxels whole, as slice viewers do (the texture clamps there: nearest gives the
+    edge voxel, linear its value); faces of a crop box stay where the crop puts them."""
+    half = 0.5 * volume.extent
+    sp = 0.5 * np.asarray(volume.spacing, dtype=np.float64)
+    tol = 1e-9 * np.maximum(half, 1.0)
+    lo = np.where(lo <= -half + tol, lo - sp, lo)
+    hi = np.where(hi >= half - tol, hi + sp, hi)
+    return lo, hi
+
+
 def slab_samples(opts: "SliceOptions", volume: VolumeMeta, step: float) -> int:
     """Samples across a slab: one per ``step`` reference steps of its thickness, at least 2."""
     if opts.thickness <= 0:
@@ -68,6 +88,8 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
     f = common.Feature()
     common.camera(scene, width, height, f, volume)
     lo, hi = common.box(volume, opts, f)
+    lo, hi = whole_voxels(volume, lo, hi)
+    f.uniforms.update({"u_box_lo": tuple(lo), "u_box_hi": tuple(hi)})
     common.clip_planes(opts, f, volume)
     point, normal = plane_in_volume_frame(s, volume)
     dims = np.array(volume.dims, dtype=np.float64)
