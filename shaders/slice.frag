@@ -5,7 +5,8 @@
 // Contract (render/renderers/slice.py): camera, box and clip planes as in raycast.frag, all in
 // the volume frame; the plane is u_plane_point + span{normal}^perp, u_plane_normal a unit vector.
 // Each pixel's primary ray meets the plane at p; outside the (cropped) box or a clip plane the
-// pixel is background. SLAB: u_slab_samples samples at the midpoints of equal parts of
+// pixel is background. The box reaches half a voxel beyond the outer voxel centres (edge voxels
+// show whole), except at crop faces. SLAB: u_slab_samples samples at the midpoints of equal parts of
 // p + [-u_slab_half, u_slab_half] * normal, those inside the box reduced by the compositing form.
 // NEAREST snaps the texture coordinate to its texel's centre, so the linear filter returns
 // that voxel exactly. The value (texel units) becomes display grey by include/window.glsl and
