@@ -211,10 +211,7 @@ def cmd_search(args: argparse.Namespace) -> int:
             return await _report(c, ended, args)
 
     with server_url(args, data_dir) as url:
-        try:
-            return asyncio.run(go(url))
-        except KeyboardInterrupt:
-            return 130
+        return _run(go(url))
 
 
 def cmd_jobs(args: argparse.Namespace) -> int:
@@ -249,10 +246,23 @@ def cmd_jobs(args: argparse.Namespace) -> int:
             return await _report(c, job, args)
 
     with server_url(args) as url:
-        try:
-            return asyncio.run(go(url))
-        except KeyboardInterrupt:
-            return 130
+        return _run(go(url))
+
+
+def _run(coro) -> int:
+    """Run a command's coroutine; a server error is one line for a person, not a traceback."""
+    from volserve_client import RpcError
+    try:
+        return asyncio.run(coro)
+    except KeyboardInterrupt:
+        return 130
+    except RpcError as e:
+        where = f" (at {e.path})" if e.path else ""
+        print(f"volserve: {e.message}{where}", file=sys.stderr)
+        return 2
+    except ConnectionError as e:
+        print(f"volserve: {e}", file=sys.stderr)
+        return 2
 
 
 def _common(p: argparse.ArgumentParser) -> None:
