@@ -170,6 +170,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "splat":
         from .bench.splat import main as bench_splat
         return bench_splat(args)
+    if args.what == "search":
+        from .bench.search import main as bench_search
+        return bench_search(args)
     from .bench.serve import main as bench_serve
     return bench_serve(args)
 
@@ -216,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(fn=cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks: speed against error")
-    b.add_argument("what", choices=["render", "shading", "serve", "light", "splat"])
+    b.add_argument("what", choices=["render", "shading", "serve", "light", "splat", "search"])
     b.add_argument("--json", action="store_true", help="JSON Lines output")
     b.add_argument("--dataset", action="append", help="path or synthetic:KIND[:SIZE] (repeatable)")
     b.add_argument("--sizes", default="256,512")
@@ -238,10 +241,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--step", type=float, default=1.0, help="bench splat: render.step of every renderer")
     b.add_argument("--ert", type=float, default=0.002, help="bench splat: render.ert (termination, culling)")
     b.add_argument("--shading", action="store_true", help="bench splat: shaded samples")
-    b.add_argument("--parts", default=None, help="bench light: comma-separated sat,terms,frames (default all)")
+    b.add_argument("--parts", default=None, help="bench light: comma-separated sat,terms,frames (default all); "
+                   "bench search: rate,searches,accuracy,phantoms")
     b.add_argument("--points", type=int, default=400, help="bench light: cache points compared with the dense reference")
     b.add_argument("--frame-size", type=int, default=256, help="bench light: frame edge in pixels")
     b.set_defaults(fn=cmd_bench)
+    from .cli_search import add_commands
+    add_commands(sub)                      # volserve search, volserve jobs
     return p
 
 
