@@ -663,7 +663,10 @@ def test_option_lists_are_hellos(server, page):
     assert page.evaluate(_OPTIONS_JS, "#renderer") == renderers
     assert page.evaluate(_OPTIONS_JS, "#tf-colormap") == caps["colormaps"]
     assert page.evaluate(_OPTIONS_JS, "#tf-mode") == ["points", *caps["basis"]]
-    assert page.evaluate(_OPTIONS_JS, "#preset") == ["", *caps["presets"]]
+    # Presets: hello's, in its order, less those the server says do not fit this volume (tf.presets {volume}).
+    fitting = page.evaluate("volserve.presets.filter(p => p.fits !== false).map(p => p.name)")
+    assert page.evaluate(_OPTIONS_JS, "#preset") == ["", *[n for n in caps["presets"] if n in fitting]]
+    assert page.evaluate("volserve.presets.map(p => p.name)") == caps["presets"]
     assert page.evaluate(_OPTIONS_JS, "#light-space") == caps["light_spaces"]
     assert page.eval_on_selector_all("#light-add button", "bs => bs.map(b => b.dataset.lightType)") == caps["light_types"]
     # The renderer's description is shown under the selector.

@@ -25,10 +25,24 @@ const MEANINGS = {
 
 const isRpc = (e) => e && typeof e.code === 'number' && e.name === 'RpcError';
 
-/** The server's message without the JSON pointer in front and the "(at /path)" behind. */
+/** A field's JSON pointer as words: /params/render/step -> "render step", /params/lights/0/color -> "lights 1 color". */
+export function fieldWords(path) {
+  if (typeof path !== 'string' || !path.startsWith('/')) return '';
+  return path.split('/').slice(1).filter((p) => p !== 'params')
+    .map((p) => (/^\d+$/.test(p) ? String(Number(p) + 1) : p.replace(/~1/g, '/').replace(/~0/g, '~').replace(/_/g, ' ')))
+    .join(' ');
+}
+
+/** The server's message with the field it names in words instead of a JSON pointer, without "(at /path)". */
 function plain(e) {
   let text = isRpc(e) && typeof e.rpcMessage === 'string' ? e.rpcMessage : (e && e.message ? e.message : String(e));
+  const lead = text.match(/^(\/[\w/~.-]*):\s*/);
   text = text.replace(/^\/[\w/~.-]*:\s*/, '').replace(/\s*\(at \/[^)]*\)\s*$/, '').trim();
+  const path = (isRpc(e) && e.data && e.data.path) || (lead && lead[1]);
+  const words = fieldWords(path);
+  // Named where it says which value was wrong: a refused value, or a field inside a part (render step).
+  const says = isRpc(e) && (e.code === -32602 || words.includes(' '));
+  if (says && words && !text.toLowerCase().includes(words.toLowerCase())) text = `${words}: ${text}`;
   if (isRpc(e) && e.data && e.data.limit) {
     text = text.replace(/\s*\(server\.hello lists the limits\)/, '');
   }
