@@ -250,7 +250,8 @@ def test_projection_auto_window_matches_numpy_and_the_reference(renderer, compos
     w = projection_window(data, compositing)
     parts = [getattr(data, {"mip": "max", "minip": "min"}.get(compositing, "mean"))(axis=a).ravel().astype(np.float64)
              for a in range(3)]
-    lo, hi = np.percentile(np.concatenate(parts), [1, 99])
+    ends = np.array([np.percentile(p, [1, 99]) for p in parts])
+    lo, hi = np.median(ends[:, 0]), np.median(ends[:, 1])
     assert w.center == pytest.approx((lo + hi) / 2) and w.width == pytest.approx(hi - lo)
     sc = projection_scene(v, compositing)
     img = renderer.render(sc, v, 40, 40)

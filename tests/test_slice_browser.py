@@ -257,3 +257,35 @@ def test_readme_screenshots(server, page, path, name) -> None:
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / f"slices-{name}.png"))
     no_errors(page)
+
+
+def test_projections_are_windowed_and_follow_the_slice_window(server, page) -> None:
+    """MinIP in the 3D view: the server's automatic window by default (not black), then the
+    slices' window once the person picks it, moving with a right-drag on a slice view."""
+    open_dataset(page, server, "cthead.nrrd")
+    seq = page.evaluate("volserve.stats.last.seq")
+    page.select_option("#compositing", "minip")
+    wait_for_still(page, after_seq=seq)
+    main = lambda: page.evaluate("async () => (await volserve.rpc.call('scene.get', {id: volserve.sceneId})).scene.render")  # noqa: E731
+    assert main()["window"] == "auto"
+    page.screenshot(path=str(ARTIFACTS / "minip-cthead.png"))
+    bright = page.evaluate("""() => { const c = document.getElementById('view');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; let n = 0;
+        for (let i = 0; i < d.length; i += 4) if (d[i] > 60) n++; return n / (d.length / 4); }""")
+    assert bright > 0.2, f"MinIP of cthead looks black ({100 * bright:.1f} % of pixels above grey 60)"
+    seq = page.evaluate("volserve.stats.last.seq")
+    page.select_option("#projection-window", "slices")
+    wait_for_still(page, after_seq=seq)
+    assert main()["window"] == page.evaluate("volserve.slices.window")
+    box = page.locator('.slice-view[data-plane="axial"] canvas.slice-canvas').bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    seq = page.evaluate("volserve.stats.last.seq")
+    page.mouse.move(cx, cy)
+    page.mouse.down(button="right")
+    page.mouse.move(cx + 40, cy + 30, steps=3)
+    page.mouse.up(button="right")
+    wait_for_still(page, after_seq=seq)
+    slices_settled(page)
+    w = page.evaluate("volserve.slices.window")
+    assert main()["window"] == pytest.approx(w)
+    no_errors(page)

@@ -67,7 +67,8 @@ class App {
     this.orientation = new OrientationOverlay({ stage: document.querySelector('.stage'), viewbar: document.querySelector('.viewbar'),
       view: $('view'), camera: () => (this.session.live ? this.camera.toJSON() : null), onView: (cam) => this._standardView(cam) });
     this.slices = new SliceViews({ root: $('slice-views'), toolbar: $('slice-bar'), onError: (e, context) => this._error(e, context),
-      onCursor: (point, planes) => Object.assign(this.orientation, { cursor: point, planes, showPlanes: planes.length > 0 }).draw() });
+      onCursor: (point, planes) => Object.assign(this.orientation, { cursor: point, planes, showPlanes: planes.length > 0 }).draw(),
+      onProjectionWindow: (window, interacting) => this._renderEdited({ window }, { interacting }) });
     const onError = (e, context) => this._error(e, context);
     this.session = new SceneSession({ onError });
     this.frames = new FrameStream({ viewer: this.viewer, stats: this.stats, onError, onDrawn: () => this._drawn() });

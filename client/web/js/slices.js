@@ -420,8 +420,9 @@ export class SliceViews {
    *          onCursor: (point, planes) => void, onShown: (on: boolean) => void, onDrawn: () => void}} deps
    *   onCursor: the crosshair or a plane moved (for the 3D view's overlay).
    */
-  constructor({ root, toolbar, onError, onCursor, onShown, onDrawn }) {
+  constructor({ root, toolbar, onError, onCursor, onShown, onDrawn, onProjectionWindow }) {
     this.root = root;
+    this.onProjectionWindow = onProjectionWindow || (() => {});
     this.onError = onError;
     this.onCursor = onCursor || (() => {});
     this.onShown = onShown || (() => {});
@@ -471,10 +472,14 @@ export class SliceViews {
     this.interpSel = el('select', { id: 'slice-interpolation', title: 'Slice interpolation' });
     this.interpSel.setAttribute('aria-label', 'Interpolation');
     this.wlOut = el('output', { id: 'slice-wl', className: 'slice-wl' });
+    // The 3D view's MIP/MinIP/average: the server's automatic window, the slices' window, or the TF.
+    this.projSel = el('select', { id: 'projection-window', title: 'How the 3D view maps MIP, MinIP and average to grey' });
+    this.projSel.setAttribute('aria-label', '3D projection window');
     bar.append(
       el('label', { title: 'Show the axial, coronal and sagittal views' }, this.showBox, ' slices'),
       el('label', { title: 'Outline the slice planes in the 3D view' }, this.planesBox, ' planes in 3D'),
-      this.rulerButton, this.presetSel, this.interpSel, this.wlOut);
+      this.rulerButton, this.presetSel, this.interpSel, this.projSel, this.wlOut);
+    this.projSel.addEventListener('change', () => this._projectionWindow(false));
     this.showBox.addEventListener('change', () => this.setShown(this.showBox.checked));
     this.planesBox.addEventListener('change', () => this._cursorMoved());
     this.rulerButton.addEventListener('click', () => {
@@ -509,6 +514,17 @@ export class SliceViews {
     if (!this.sliceCaps.interpolations.includes(this.interpolation)) this.interpolation = this.sliceCaps.interpolations[0] || null;
     this.interpSel.value = this.interpolation || '';
     this.available = Boolean(this.sliceCaps.renderer);
+    const modes = sc.window_modes || [];
+    const label = { auto: '3D: auto window', tf: '3D: TF colours' };
+    const keep = this.projSel.value;
+    this.projSel.replaceChildren(...modes.map((m) => new Option(label[m] || `3D: ${m}`, m)), new Option('3D: slice window', 'slices'));
+    this.projSel.value = [...this.projSel.options].some((o) => o.value === keep) ? keep : (modes[0] || 'slices');
+  }
+
+  /** render.window of the 3D view: a mode of the server's, or the slices' window while 'slices' is picked. */
+  _projectionWindow(interacting) {
+    const v = this.projSel.value;
+    this.onProjectionWindow(v === 'slices' ? clone(this.window) : v, interacting);
   }
 
   /** The window presets that fit the volume: the HU ones only for CT in Hounsfield units. */
@@ -604,6 +620,7 @@ export class SliceViews {
     this.window = { center: Number(w.center), width: Math.max(1e-6, Number(w.width)) };
     this._showWindow();
     for (const v of this.list) v.push({ render: { window: clone(this.window) }, interacting });
+    if (this.projSel.value === 'slices') this._projectionWindow(interacting);
   }
 
   _showWindow() {

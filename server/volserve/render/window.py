@@ -9,7 +9,8 @@ difference first, as include/lut.glsl does: no large terms that cancel in float3
 ``render.window: "auto"`` for a MIP, MinIP or average projection takes the window from the data
 the rays see: the same projection along each of the three voxel axes, through the crop box,
 computed on the voxels (:func:`projection_window`); the window spans the 1st to 99th
-percentile of those projected values, so it does not move while the camera orbits. A slice's
+percentile of each axis's projected values (the median of the three axes' ends), so it does
+not move while the camera orbits. A slice's
 automatic window is the volume's value range. When the projected values are all equal the
 window is centred on that value (the image is uniform mid-grey, not black: the data are constant
 along every ray, e.g. MinIP of a volume with background on every ray).
@@ -75,9 +76,11 @@ def projection_window(data: np.ndarray, compositing: str, crop=None) -> Window:
             parts.append(block.mean(axis=axis, dtype=np.float64).ravel())
         else:
             raise ValueError(f"no automatic window for compositing {compositing!r}")
-    values = np.concatenate([p.astype(np.float64) for p in parts])
-    lo, hi = np.percentile(values, PERCENTILES)
-    return window_of_range(lo, hi)
+    # Per axis the 1st and 99th percentile; then the median over the three axes, so one axis
+    # whose rays see something else (the top of a head, a table) does not set the window alone.
+    ends = np.array([np.percentile(p.astype(np.float64), PERCENTILES) for p in parts])
+    lo, hi = np.median(ends[:, 0]), np.median(ends[:, 1])
+    return window_of_range(lo, max(hi, lo))
 
 
 def window_for(window, volume_value_range, value_mapping) -> tuple[float, float]:
