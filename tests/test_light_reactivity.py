@@ -131,3 +131,18 @@ def test_slicing_reads_the_same_light_cache():
     r.render(sc, vol, 24, 24)
     # Same tau, SAT, AO and shadow caches: only the slicing programs are new.
     assert _delta(before, dict(r.cache.builds)) == {"program": 2}
+
+
+def test_a_frame_that_builds_the_caches_equals_the_next_one():
+    """Cache builds run compute passes inside the frame: they must not disturb the frame's texture units."""
+    import numpy as np
+    r = Renderer()
+    vol = make_synthetic({"kind": "phantom", "size": 24})
+    for model in ("extinction", "phong_shadows"):
+        sc = _scene(vol)
+        sc.update({"render": {"illumination": {"model": model}, "jitter": False}})
+        first = r.render(sc, vol, 24, 24)
+        again = r.render(sc, vol, 24, 24)
+        np.testing.assert_array_equal(first, again)
+        plain = Scene.from_json({**sc.to_json(), "render": {**sc.render.to_json(), "shading": False}})
+        np.testing.assert_allclose(first[..., 3], r.render(plain, vol, 24, 24)[..., 3], atol=1e-6)

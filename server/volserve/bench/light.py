@@ -13,6 +13,7 @@ Sections (rows carry ``section``):
   samples per unit, same cache sizes: time, and errors against the dense-cone reference (the ray
   against the dense ray too); ``cone_sweep`` finds the cuboid count below which the error departs
   from the converged one (cuboid artefacts, thesis Fig. 4.7).
+* ``pair`` (only with ``--parts pair``) — docs/light-pair.png, phong against extinction for the README.
 * ``frame`` — ray-cast frame time with ``phong`` and with ``extinction`` (AO + soft shadows, caches
   warm) for 1, 4 and 8 lights, alternating in one run; plus the frame right after a TF edit
   (everything rebuilt).
@@ -251,6 +252,43 @@ def bench_frames(args, renderer) -> None:
                   vol.dims, vol.spacing, sc.render.illumination.cache_scale).cells)}, args)
 
 
+#: The README pair: engine.nrrd (courtesy of General Electric), a warm TF over the metal, a volume-fixed
+#: key light with shadows (cone half angle 2 degrees) and a camera-fixed fill light without.
+PAIR_TF = {"points": [{"x": 0, "rgba": [0, 0, 0, 0]}, {"x": 90, "rgba": [0.9, 0.8, 0.65, 0.0]},
+                      {"x": 120, "rgba": [0.9, 0.8, 0.65, 0.25]}, {"x": 180, "rgba": [0.85, 0.85, 0.9, 0.6]},
+                      {"x": 255, "rgba": [1, 1, 1, 0.9]}], "domain": [0, 255]}
+PAIR_LIGHTS = [{"type": "directional", "space": "world", "direction": [0.6, -0.7, -0.4], "shadows": True,
+                "cone_angle": 2, "intensity": 1.3},
+               {"type": "directional", "space": "camera", "direction": [0, 0, -1], "intensity": 0.3}]
+
+
+def pair(args, renderer, path: str = "docs/light-pair.png") -> None:
+    """phong (left) against extinction (right), same dataset, TF, lights and camera; cropped to the volume."""
+    from ..render.camera import framing_camera
+    from ..render.encode import write_image
+    from ..render.scene import Scene
+    vol, _ = _dataset(args)
+    cam = framing_camera(vol.extent).orbit(30, 20)
+    size = max(args.frame_size, 512)
+    imgs, times = [], {}
+    for model in ("phong", "extinction"):
+        sc = Scene.from_json({"tf": PAIR_TF, "lights": PAIR_LIGHTS, "render": {
+            "step": 0.5, "illumination": {"model": model, "ao": {"radius": 6}}}}, default_camera=cam)
+        t0 = time.perf_counter()
+        imgs.append(renderer.render(sc, vol, size, size))
+        times[model] = (time.perf_counter() - t0) * 1e3
+    covered = np.argwhere((imgs[0][..., 3] > 0.01) | (imgs[1][..., 3] > 0.01))
+    (y0, x0), (y1, x1) = covered.min(axis=0), covered.max(axis=0) + 1
+    m = size // 32
+    y0, x0, y1, x1 = max(0, y0 - m), max(0, x0 - m), min(size, y1 + m), min(size, x1 + m)
+    bg = np.array([0.1, 0.1, 0.12, 1.0], dtype=np.float32)
+    side = [im[y0:y1, x0:x1] + (1.0 - im[y0:y1, x0:x1, 3:4]) * bg for im in imgs]
+    out = np.concatenate([side[0], np.broadcast_to(bg, (y1 - y0, m, 4)), side[1]], axis=1)
+    write_image(path, np.ascontiguousarray(out))
+    emit({"section": "pair", "path": path, "dataset": vol.name, "image": f"{size}x{size}",
+          "phong_first_frame_ms": times["phong"], "extinction_first_frame_ms": times["extinction"]}, args)
+
+
 def main(args) -> int:
     from ..compute.context import cl_context
     from ..render.renderer import Renderer
@@ -265,4 +303,6 @@ def main(args) -> int:
         bench_terms(args, renderer)
     if "frames" in parts:
         bench_frames(args, renderer)
+    if "pair" in parts:
+        pair(args, renderer)
     return 0

@@ -5,10 +5,13 @@
 to R). In a homogeneous medium of extinction τ that is exp(−τR); in empty space exactly 1.
 (Without the 1/4π a homogeneous neighbourhood would be 4π times darker than a ray through it.)
 
-**The approximation.** ``shells`` cube shells ``[c − r_i, c + r_i)`` of cells around the cache
-point c (a cell corner, so the cubes are symmetric about it), r_i ≈ R·i/K rounded to cells
-(at least one cell; a shell that the rounding leaves empty adds nothing, so a radius of fewer
-cells than shells has fewer shells). Shell i adds its mean τ times its radial thickness: weight =
+**The approximation.** ``shells`` cube shells ``[c − a_i, c + a_i)`` of cells around the cache
+point c (a cell corner, so the cubes are symmetric about it). The cube standing for the ball of
+radius r_i = R·i/K has the ball's volume, half size a_i = (π/6)^⅓·r_i ≈ 0.81·r_i, rounded to
+cells (at least one; a shell the rounding leaves empty adds nothing, so a radius of fewer cells
+than shells has fewer shells): cubes of half size r_i reach r_i·√3 in their corners and, on
+neghip with R = 7 cells, had 1.4x the factor error of the equal-volume ones (0.052 against 0.037
+RMSE for 3 shells) against the dense reference. Shell i adds its mean τ times its radial thickness: weight =
 thickness / (D0 · cells in the shell), the thesis's inverse-square weighting (a shell of radius
 r has ∝ r² cells) normalised so homogeneous media are exact. Cells outside the volume are
 empty: the shell's sum is clipped, its cell count is not.
@@ -30,6 +33,9 @@ import numpy as np
 from .geometry import CacheGrid
 from .sat import box_sums
 
+#: Half size of the cube with the volume of the unit ball: (4π/3)^⅓ / 2 = (π/6)^⅓.
+CUBE_OF_BALL = (math.pi / 6.0) ** (1.0 / 3.0)
+
 
 def shell_table(grid: CacheGrid, radius: float, shells: int, d0: float) -> tuple[np.ndarray, np.ndarray, float]:
     """(half sizes (K, 3) int cells per axis, weights (K,), the radius the cells give), ``radius`` in world units."""
@@ -39,13 +45,14 @@ def shell_table(grid: CacheGrid, radius: float, shells: int, d0: float) -> tuple
     weight = np.zeros(shells)
     prev_count = 0
     for i in range(shells):
-        want = np.maximum(np.rint(radius * (i + 1) / shells / h).astype(np.int64), 1)
+        want = np.maximum(np.rint(CUBE_OF_BALL * radius * (i + 1) / shells / h).astype(np.int64), 1)
         half[i] = np.maximum(prev, want)
         count = int(np.prod(2 * half[i]))
-        thickness = float(np.mean((half[i] - prev) * h))
+        # The radial thickness of the ball shell these cubes stand for.
+        thickness = float(np.mean((half[i] - prev) * h)) / CUBE_OF_BALL
         weight[i] = thickness / (d0 * (count - prev_count)) if count > prev_count else 0.0
         prev, prev_count = half[i], count
-    return half, weight, float(np.mean(half[-1] * h))
+    return half, weight, float(np.mean(half[-1] * h)) / CUBE_OF_BALL
 
 
 def ambient_oracle(sat: np.ndarray, grid: CacheGrid, half: np.ndarray, weight: np.ndarray,

@@ -126,8 +126,11 @@ class Renderer:
         fbo.use()
         compiled = self.cache.get(p.program, sources)
         binder = UniformBinder(compiled.program, p)
-        for unit, (sampler, node) in enumerate(p.resources.items()):
-            self.cache.get(node, sources).use(location=unit)
+        # Build every resource before binding any: a build may use GL itself (the light caches run
+        # compute passes that bind their own textures), which would unbind units bound earlier.
+        values = [(sampler, self.cache.get(node, sources)) for sampler, node in p.resources.items()]
+        for unit, (sampler, value) in enumerate(values):
+            value.use(location=unit)
             binder.set(sampler, unit)
         for name, value in p.uniforms.items():
             binder.set(name, value)
