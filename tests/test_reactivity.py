@@ -64,9 +64,13 @@ def test_plan_requires_only_what_the_scene_uses():
     sc = Scene.from_json({"render": {"compositing": "mip"}}, default_camera=framing_camera(vol.extent))
     meta = VolumeMeta.of(vol)
     p = make_plan(sc, meta, 64, 64)
+    # A windowed MIP (render.window "auto", the default) reads the voxels and its automatic window, no TF.
+    assert p.kinds == {"volume_texture", "projection_window"}
+    assert ("COMPOSITING_MIP", True) in p.passes[0].defines
+    sc.update({"render": {"window": "tf"}})
+    p = make_plan(sc, meta, 64, 64)
     # tf_table: the host table the LUT is made from, now a node of its own.
     assert p.kinds == {"volume_texture", "tf_table", "tf_lut"}
-    assert ("COMPOSITING_MIP", True) in p.passes[0].defines
     sc.update({"render": {"compositing": "extinction", "shading": True}})
     from volserve.render.plan import GRADIENT_AUTO_MAX_VOXELS
     big_meta = replace(meta, dims=(512, 256, 257))  # planners see only the description

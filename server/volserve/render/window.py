@@ -142,11 +142,14 @@ class ColormapLut(Node):
 PROJECTIONS = ("mip", "minip", "average")
 
 
-def projection_feature(opts, volume, f) -> None:
+def projection_feature(opts, volume, f) -> bool:
     """Defines, resources and uniforms of a windowed MIP/MinIP/average (raycast.frag with
-    include/window.glsl): nothing for ``window: "tf"`` (the TF classifies the projected value)."""
+    include/window.glsl); False (nothing added) for other forms and for ``window: "tf"`` (the TF
+    classifies the projected value): then the caller binds the TF."""
     if opts.compositing not in PROJECTIONS or opts.window == "tf":
-        return
+        return False
+    from .nodes import VolumeTexture
+    f.resources["u_volume"] = VolumeTexture(volume.version)
     if isinstance(opts.window, Window):
         f.defines["WINDOW"] = True
         f.uniforms["u_window_k"] = texel_window(opts.window, volume.value_mapping)
@@ -154,6 +157,7 @@ def projection_feature(opts, volume, f) -> None:
         f.defines["WINDOW_AUTO"] = True
         crop = None if opts.crop is None else tuple(tuple(float(c) for c in v) for v in opts.crop)
         f.resources["u_window"] = ProjectionWindow(volume.version, opts.compositing, crop)
+    return True
 
 
 _AUTO_CACHE: dict[tuple, Window] = {}

@@ -43,9 +43,10 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
         f.defines["FLOOR"] = True
         f.resources["u_volume"] = VolumeTexture(volume.version)
     else:
-        common.classification(scene, volume, f)
+        # MIP/MinIP/average windowed by render.window (render/window.py) need the voxels, not the TF.
+        if not projection_feature(opts, volume, f):
+            common.classification(scene, volume, f)
         f.defines[f"COMPOSITING_{opts.compositing.upper()}"] = True
-        projection_feature(opts, volume, f)   # MIP/MinIP/average windowed by render.window (render/window.py)
         if opts.compositing in _SKIPPABLE:
             if opts.skip_empty:
                 common.skip_empty(scene, volume, f)
