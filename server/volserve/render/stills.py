@@ -16,7 +16,12 @@ gateway drops a job it abandons (new input, requester gone) with the ``drop_job`
 
 Band height comes from the time the previous band of the job took per row (the first
 band from the engine's throughput over past frames, in seconds per sample), so a band
-lands near the budget whatever the volume, the TF or the machine. No GL here.
+lands near the budget whatever the volume, the TF or the machine. A renderer whose band
+also costs a fixed time (a splat pass processes every splat of its sheet, whatever rows
+the scissor keeps) would see bands shrink towards one row and the still take hundreds of
+fixed costs: once two bands of different heights show a fixed part, band time is fitted as
+``fixed + per_row * rows`` and no band is made so thin that the fixed part is more than half
+of it. No GL here.
 """
 
 from __future__ import annotations
@@ -51,6 +56,8 @@ class StillJob:
     #: seconds per row of the last band (None: no band yet)
     row_s: float | None = None
     last_rows: int = 0
+    #: (rows, seconds) of the last two bands, for the fixed + per-row fit
+    history: list = field(default_factory=list)
     started: float = field(default_factory=time.perf_counter)
 
     def __post_init__(self) -> None:
@@ -66,9 +73,15 @@ class StillJob:
 
     def next_rows(self, budget_s: float, s_per_sample: float | None, samples_per_row: float) -> tuple[int, int]:
         """The next band ``[y0, y1)``: as many rows as ``budget_s`` should take (at least one)."""
-        if self.row_s is not None and self.row_s > 0:
+        fit = self.band_cost()
+        if fit is not None:
+            fixed, per_row = fit
+            rows = max((budget_s - fixed) / per_row, fixed / per_row)
+        elif self.row_s is not None and self.row_s > 0:
             rows = budget_s / self.row_s
             rows = min(rows, max(1, self.last_rows) * MAX_GROWTH)
+            if rows < 1 and self.last_rows <= 2:
+                rows = 3 - self.last_rows   # one row overruns the budget: alternate 1 and 2 rows for the fit
         elif s_per_sample:
             rows = budget_s / max(s_per_sample * samples_per_row, 1e-9)
         else:
@@ -82,6 +95,21 @@ class StillJob:
         self.bands += 1
         self.last_rows = y1 - y0
         self.row_s = seconds / max(1, y1 - y0)
+        self.history = [*self.history[-1:], (y1 - y0, seconds)]
+
+    def band_cost(self) -> tuple[float, float] | None:
+        """(fixed s, s per row) from the last two bands when they show a fixed part worth a
+        quarter of a band's time or more; None: bands cost in proportion to their rows."""
+        if len(self.history) < 2:
+            return None
+        (r1, t1), (r2, t2) = self.history
+        if r1 == r2:
+            return None
+        per_row = (t2 - t1) / (r2 - r1)
+        fixed = t1 - per_row * r1
+        if per_row <= 0 or fixed < 0.25 * min(t1, t2):
+            return None
+        return fixed, per_row
 
 
 class StillJobs:
