@@ -36,6 +36,12 @@ def shown(app) -> dict[str, int]:
     return dict(app.slice_panel.frames_shown)
 
 
+def stills(app) -> bool:
+    """Every slice view shows a full-quality frame (a coarse preview may come first)."""
+    h = app.slice_panel.headers
+    return len(h) == 3 and all(x.get("quality") == "still" for x in h.values())
+
+
 def grey_at(app, name: str, x: int, y: int) -> int:
     return int(app.slice_panel.photos[name].get(x, y)[0])
 
@@ -51,8 +57,8 @@ def expected_grey(app, vol, name: str, x: int, y: int) -> int:
 
 def test_desktop_slice_views_show_and_follow_the_crosshair(app, artifacts_dir) -> None:
     vol = open_volume(DATASETS / DATASET)
-    assert pump(app, 60, lambda: all(n >= 1 for n in shown(app).values()) and len(shown(app)) == 3), \
-        f"no slice frames: {shown(app)} {app.message_var.get()!r}"
+    assert pump(app, 60, lambda: stills(app)), f"no slice stills: {app.slice_panel.headers} {app.message_var.get()!r}"
+    pump(app, 0.5)
     assert app.message_var.get() == "", app.message_var.get()
     pts = [(40, 50), (110, 100), (150, 60), (90, 150)]
     for name in ("axial", "coronal", "sagittal"):
@@ -67,6 +73,7 @@ def test_desktop_slice_views_show_and_follow_the_crosshair(app, artifacts_dir) -
     app.slice_panel.wheel("axial", 1)
     assert pump(app, 30, lambda: shown(app)["axial"] > before and abs(app.link.slices.cursor[2] - (z0 - 1)) < 1e-9)
     pump(app, 1.0)
+    assert pump(app, 30, lambda: stills(app))
     got = [grey_at(app, "axial", x, y) for x, y in pts]
     want = [expected_grey(app, vol, "axial", x, y) for x, y in pts]
     assert np.abs(np.subtract(got, want)).max() <= 1, (got, want)
@@ -80,6 +87,7 @@ def test_desktop_slice_views_show_and_follow_the_crosshair(app, artifacts_dir) -
     before = shown(app)["axial"]
     assert pump(app, 30, lambda: shown(app)["axial"] > before)
     pump(app, 1.0)
+    assert pump(app, 30, lambda: stills(app))
     got = [grey_at(app, "axial", x, y) for x, y in pts]
     want = [expected_grey(app, vol, "axial", x, y) for x, y in pts]
     assert np.abs(np.subtract(got, want)).max() <= 1, (got, want)

@@ -198,6 +198,8 @@ class SlicePanel:
         self.photos: dict[str, Any] = {}
         self.items: dict[str, int] = {}
         self.frames_shown: dict[str, int] = {}
+        #: header of the frame each view shows (quality still/interactive, version)
+        self.headers: dict[str, dict[str, Any]] = {}
         self._drag: tuple[str, int, int, dict] | None = None
         w, h = VIEW_SIZE
         for name, _, colour in PLANES:
@@ -239,8 +241,9 @@ class SlicePanel:
         width = w0["width"] * math.exp((e.x - x0) * 0.006)
         self.submit(self.link.set_window(w0["center"] - (e.y - y0) * w0["width"] * 0.004, width), "window/level")
 
-    def show(self, name: str, ppm: bytes) -> None:
+    def show(self, name: str, ppm: bytes, header: dict[str, Any] | None = None) -> None:
         import tkinter as tk
+        self.headers[name] = dict(header or {})
         photo = tk.PhotoImage(data=ppm, format="PPM")
         self.canvases[name].itemconfigure(self.items[name], image=photo)
         self.photos[name] = photo

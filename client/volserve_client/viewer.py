@@ -684,7 +684,7 @@ class ViewerApp:
         elif kind == "cancelled":
             self.show_message(f"upload of {ev[1]} cancelled", error=False)
         elif kind == "slice":
-            self.slice_panel.show(ev[1], ev[2])
+            self.slice_panel.show(ev[1], ev[2], ev[3])
         elif kind in ("crosshair", "window"):
             self.slice_panel.draw_crosshair()
         elif kind == "gl":
