@@ -301,3 +301,26 @@ def test_the_light_cache_lights_splats(renderer):
         assert aos[name][..., :3].max() <= 1.0 + 1e-5 and aos[name][..., 3].max() > 0.5
     for name in ("splat_axis", "splat_view"):
         assert error_metrics(aos[name], aos["splat_layered"])["rmse"] < 0.02, name
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+def test_layered_splatting_matches_its_float64_model(renderer, projection):
+    """splat_layered against splat/reference.py's float64 model of the same method (exact oriented
+    footprints at each ray's shear, exact TF, float64 compositing): what is left is the GL
+    implementation's discretisation (29^2 footprint images of 64^2, the shear of the ray through
+    each voxel, float32), measured rmse 6e-5 (orthographic) / 1.4e-4 (perspective), a 25th of
+    the method's own difference from the trilinear reference (3.4e-3 to 3.8e-3)."""
+    from volserve.splat.reference import layered_model
+    vol = make_synthetic({"kind": "marschner_lobb", "size": 33})
+    d = np.array([0.35, 0.3, 1.0]) / np.linalg.norm([0.35, 0.3, 1.0])
+    cam = Camera(position=tuple(5 * d), target=(0, 0, 0), up=(0, 1, 0), projection=projection, height=2.6, fov=30)
+    sc = _scene(ML_TF, cam, "splat_layered")
+    n = 32
+    model = layered_model(sc, vol, n, n)
+    gl = renderer.render(sc, vol, n, n)
+    ref = render_reference(sc, vol, n, n, step=1 / 16, jitter="midpoint")
+    impl = error_metrics(gl, model)
+    method = error_metrics(model, ref)["rmse_covered"]
+    assert impl["covered"] > 0.7
+    assert impl["rmse_covered"] < 3e-4 and impl["max_abs"] < 4e-3, impl
+    assert impl["rmse_covered"] < 0.1 * method, (impl, method)

@@ -7,7 +7,8 @@ Per dataset (``--dataset``, repeatable):
   shows, Table 5.1's notion) and the voxel count.
 * **rotation**: ``--frames`` frames (125) of one full turn about the camera's up axis at a
   constant angular step, ``--size`` pixels square (512), elevation ``--elevation``, for every
-  renderer of ``--renderer`` in this one run; mean frames per second (frames over wall time,
+  renderer of ``--renderer`` in this one run (``name:step`` sets one renderer's step, e.g.
+  ``splat_view:0.5``, 2x z-supersampling); mean frames per second (frames over wall time,
   read-back included, after one warm-up frame) and its ratio to ``splat_view``.
 * **error**: the first frame of each renderer, extinction and first-order alpha (thesis
   Fig. 5.3), against the converged float64 reference of the extinction integral (and the
@@ -36,8 +37,10 @@ import numpy as np
 
 from ..render.camera import framing_camera
 from ..render.reference import converged_reference, error_metrics, render_reference, sample_pixels
+from ..render.plan import VolumeMeta
 from ..render.renderer import Renderer
 from ..render.renderers import RENDERERS
+from ..render.renderers.common import to_volume_frame
 from ..render.renderers.splat_passes import major_axis
 from ..render.scene import Scene
 from ..render.transfer import tf_table
@@ -55,8 +58,15 @@ def bench_tf(vol) -> dict:
             "domain": [lo, hi]}
 
 
-def scene(vol, renderer: str, args, compositing: str = "extinction", camera=None) -> Scene:
-    render = {"renderer": renderer, "compositing": compositing, "step": args.step, "jitter": False,
+def parse_renderer(label: str) -> tuple[str, float | None]:
+    """``name`` or ``name:step`` (e.g. ``splat_view:0.5``, the 2x z-supersampled view-aligned splatter)."""
+    name, _, step = label.partition(":")
+    return name, (float(step) if step else None)
+
+
+def scene(vol, label: str, args, compositing: str = "extinction", camera=None) -> Scene:
+    renderer, step = parse_renderer(label)
+    render = {"renderer": renderer, "compositing": compositing, "step": step or args.step, "jitter": False,
               "ert": args.ert, "shading": bool(args.shading)}
     return Scene.from_json({"tf": bench_tf(vol), "render": render}, default_camera=camera or framing_camera(vol.extent))
 
@@ -86,8 +96,10 @@ def orbit_angles(frames: int) -> list[float]:
 
 
 def axis_of(cam, vol, size: int) -> int:
+    """The major axis the splatters use: the view direction in the volume frame, over the spacing."""
     _, fwd, _, _ = cam.basis(1.0)
-    return major_axis(np.asarray(fwd), np.asarray(vol.spacing))[0]
+    rt = to_volume_frame(VolumeMeta.of(vol))
+    return major_axis(rt @ np.asarray(fwd, dtype=np.float64), np.asarray(vol.spacing))[0]
 
 
 def flip_angles(base, vol, elevation: float, size: int) -> tuple[float | None, float | None]:
@@ -115,7 +127,7 @@ def run(args) -> list[dict]:
     given = getattr(args, "renderer", None)
     names = [r.strip() for r in str(given if given not in (None, "", "raycast") else DEFAULT_RENDERERS).split(",")]
     for name in names:
-        if name not in RENDERERS:
+        if parse_renderer(name)[0] not in RENDERERS:
             raise SystemExit(f"bench splat: unknown renderer {name!r}; expected some of {sorted(RENDERERS)}")
     size, frames = int(args.size), int(args.frames)
     renderer = Renderer()
@@ -190,7 +202,7 @@ def run(args) -> list[dict]:
         imgs = {}
         for name in names:
             for comp in ("extinction", "alpha_first_order"):
-                if comp not in RENDERERS[name].compositing:
+                if comp not in RENDERERS[parse_renderer(name)[0]].compositing:
                     continue
                 img = first[name] if comp == "extinction" else renderer.render(
                     scene(vol, name, args, comp, cams[0]), vol, size, size)

@@ -145,22 +145,25 @@ def footprint_extent(a: np.ndarray | float) -> np.ndarray:
     return 1.0 + np.abs(np.asarray(a, dtype=np.float64))
 
 
-def oriented_footprint(a: float, b: float, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``FP_ab(u, v) = ∫_{-1}^{1} s(u + a z) s(v + b z) s(z) dz``, exact (piecewise Gauss–Legendre)."""
-    u = np.asarray(u, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
-    shape = np.broadcast(u, v).shape
-    u, v = np.broadcast_to(u, shape).ravel(), np.broadcast_to(v, shape).ravel()
+def oriented_footprint(a, b, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``FP_ab(u, v) = ∫_{-1}^{1} s(u + a z) s(v + b z) s(z) dz``, exact (piecewise Gauss–Legendre).
+
+    ``a``, ``b`` (shears) broadcast with ``u``, ``v``."""
+    a, b, u, v = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (a, b, u, v)))
+    shape = u.shape
+    a, b, u, v = (x.ravel() for x in (a, b, u, v))
     # Breakpoints in z: the kinks of s(z) and of s(u + a z), s(v + b z) (at arguments -1, 0, 1).
     cuts = [np.full(u.shape, c) for c in (-1.0, 0.0, 1.0)]
     for w, s in ((u, a), (v, b)):
-        if s != 0.0:
-            cuts += [(k - w) / s for k in (-1.0, 0.0, 1.0)]
+        nz = s != 0.0
+        safe = np.where(nz, s, 1.0)
+        cuts += [np.where(nz, (k - w) / safe, -1.0) for k in (-1.0, 0.0, 1.0)]
     z = np.sort(np.clip(np.stack(cuts, axis=1), -1.0, 1.0), axis=1)
     z0, z1 = z[:, :-1], z[:, 1:]
     half, mid = 0.5 * (z1 - z0), 0.5 * (z1 + z0)
     zz = mid[..., None] + half[..., None] * _GL_NODES            # (P, pieces, 5)
-    f = cubic(u[:, None, None] + a * zz) * cubic(v[:, None, None] + b * zz) * cubic(zz)
+    f = (cubic(u[:, None, None] + a[:, None, None] * zz) * cubic(v[:, None, None] + b[:, None, None] * zz)
+         * cubic(zz))
     return ((f * _GL_WEIGHTS).sum(axis=2) * half).sum(axis=1).reshape(shape)
 
 
