@@ -324,3 +324,32 @@ def test_layered_splatting_matches_its_float64_model(renderer, projection):
     assert impl["covered"] > 0.7
     assert impl["rmse_covered"] < 3e-4 and impl["max_abs"] < 4e-3, impl
     assert impl["rmse_covered"] < 0.1 * method, (impl, method)
+
+
+def test_all_splat_variants_compile(renderer):
+    """Every combination the splat planners can ask for links on this GL."""
+    import itertools
+
+    from volserve.render.shaders import source
+    ctx = renderer.ctx
+    n = 0
+    for kernel in ("KERNEL_GAUSSIAN", "KERNEL_CUBIC"):
+        for shading, pre, cull in itertools.product((False, True), (False, True), (False, True)):
+            if pre and not shading:
+                continue
+            vdefs = {kernel: True, **({"SHADING": True} if shading else {}), **({"GRADIENT_PRECOMPUTED": True} if pre else {})}
+            fdefs = {kernel: True, **({"SHADING": True} if shading else {}), **({"CULL": True} if cull else {})}
+            ctx.program(vertex_shader=source("splat.vert", vdefs), fragment_shader=source("splat.frag", fdefs)).release()
+            n += 1
+    vert = source("splat_sheet.vert")
+    for comp in ("EXTINCTION", "ALPHA_CORRECTED", "ALPHA_FIRST_ORDER"):
+        for extra in ({}, {"LAYERED": True}, {"SHADING": True, "N_LIGHTS": 2}, {"LAYERED": True, "SHADING": True, "N_LIGHTS": 1},
+                      {"LIGHT_OUTPUT": 2, "LIGHT_AO": True}, {"LAYERED": True, "SHADING": True, "N_LIGHTS": 1,
+                                                              "LIGHT_MEDIUM": True, "LIGHT_AO": True, "N_SHADOWS": 1,
+                                                              "LIGHT_FACTOR": True}):
+            for planes in (0, 2):
+                defs = {f"COMPOSITING_{comp}": True, **extra, **({"N_CLIP_PLANES": planes} if planes else {})}
+                ctx.program(vertex_shader=vert, fragment_shader=source("splat_composite.frag", defs)).release()
+                n += 1
+    ctx.program(vertex_shader=source("fullscreen.vert"), fragment_shader=source("splat_resolve.frag")).release()
+    assert n == 12 + 36
