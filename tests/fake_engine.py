@@ -302,3 +302,12 @@ class SlowStartEngine(JobEngine):
     def __init__(self, seconds: float) -> None:
         super().__init__()
         time.sleep(seconds)
+
+
+class SlowFakeEngine(FakeEngine):
+    """A FakeEngine whose frames cost ``$FAKE_SLEEP_PER_MPIX`` seconds per megapixel (default 0.5),
+    for driving a real server (``--engine fake_engine:SlowFakeEngine``) into the worker-bound
+    situations of issue 12 holes 4-5 without GL: a 4096² still takes ~8 s, a 128² frame ~8 ms."""
+
+    def __init__(self) -> None:
+        super().__init__(sleep_per_mpix=float(os.environ.get("FAKE_SLEEP_PER_MPIX", "0.5")))

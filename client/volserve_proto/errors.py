@@ -32,7 +32,7 @@ from typing import Any, ClassVar
 __all__ = [
     "RpcError", "ParseError", "InvalidRequest", "MethodNotFound", "InvalidParams", "InternalError",
     "UnknownId", "LimitExceeded", "PathOutsideDataDir", "FileNotFound", "BadVolume", "RenderFailed",
-    "UploadError", "Cancelled", "ERRORS_BY_CODE", "from_wire",
+    "UploadError", "Cancelled", "StorageFull", "ERRORS_BY_CODE", "from_wire",
 ]
 
 
@@ -194,11 +194,19 @@ class Cancelled(RpcError):
     default_message = "cancelled"
 
 
+class StorageFull(RpcError):
+    """The server's disk for uploads is full or its upload quota is spent (``data.upload``, ``data.offset``
+    name the upload and chunk when a chunk could not be stored); retry after closing uploaded volumes."""
+
+    code = -32009
+    default_message = "the server's upload storage is full"
+
+
 ERRORS_BY_CODE: dict[int, type[RpcError]] = {
     cls.code: cls
     for cls in (ParseError, InvalidRequest, MethodNotFound, InvalidParams, InternalError, UnknownId,
                 LimitExceeded, PathOutsideDataDir, FileNotFound, BadVolume, RenderFailed, UploadError,
-                Cancelled)
+                Cancelled, StorageFull)
 }
 
 

@@ -245,6 +245,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "bench search: rate,searches,accuracy,phantoms")
     b.add_argument("--points", type=int, default=400, help="bench light: cache points compared with the dense reference")
     b.add_argument("--frame-size", type=int, default=256, help="bench light: frame edge in pixels")
+    b.add_argument("--scenario", default=None, help="bench serve: comma-separated orbit,drag,fair (default all)")
+    b.add_argument("--still-size", type=int, default=2048, help="bench serve fair: edge of the looping stills")
     b.set_defaults(fn=cmd_bench)
     from .cli_search import add_commands
     add_commands(sub)                      # volserve search, volserve jobs

@@ -1,9 +1,20 @@
-"""``volserve bench serve --clients N``: round-trip latency and frames/s of N concurrent orbiting clients.
+"""``volserve bench serve``: what a person dragging feels, on one server.
 
-Each client opens a volume, subscribes a 256² JPEG stream and orbits: it sends a camera
-update with ``interacting: true`` and waits for the first frame rendered from that
-version (or newer), which is the latency a person dragging the mouse feels. All traffic
-is on loopback; the run is bounded by ``--seconds``.
+Scenarios (``--scenario``, comma-separated; default ``orbit,drag,fair``):
+
+* ``orbit`` — N concurrent clients (``--clients``) each subscribe a 256² JPEG stream and orbit:
+  a camera update with ``interacting: true``, then the first frame rendered from that version
+  or newer: round-trip latency and frames/s.
+* ``drag`` — issue 11 item 1: open ``--dataset`` (default aneurism) at the page's 1024×821,
+  time to the first frame; then start a still (a camera change without ``interacting``) and,
+  while it renders, drag for 2 s (an update every 33 ms with ``interacting: true``, as the page
+  sends them): *press to first frame* and *drag frames/s*; then the time to the still after
+  release. Stage medians (``render_ms``, ``readback_ms``, ``encode_ms``) of the drag frames.
+* ``fair`` — issue 12 hole 5: three clients loop ``scene.render`` stills (``--still-size``,
+  default 2048) while a fourth orbits a 256² stream: the stream's frames/s and longest gap.
+
+All traffic is on loopback; with ``--url`` the server is an existing one (compare builds by
+starting each and pointing the same bench at it), else one is started with the shared data.
 """
 
 from __future__ import annotations
@@ -48,7 +59,8 @@ def _start_server(data_dir: str | None) -> tuple[subprocess.Popen, str]:
     raise RuntimeError("server did not start")
 
 
-async def _client(url: str, volume: dict, size: int, until: float, latencies: list[float], frames: list[int]) -> None:
+async def _client(url: str, volume: dict, size: int, until: float, latencies: list[float], frames: list[int],
+                  arrivals: list[float] | None = None) -> None:
     from volserve_client import AsyncClient
     async with await AsyncClient.connect(url) as c:
         vol = await c.open_volume(**volume)
@@ -56,7 +68,7 @@ async def _client(url: str, volume: dict, size: int, until: float, latencies: li
         cam = scene.scene["camera"]
         r = math.hypot(cam["position"][0], cam["position"][2])
         sub = await c.subscribe(scene, size, size, format="jpeg")
-        await sub.next(timeout=60)
+        await sub.next(timeout=600)
         angle, n = 0.0, 0
         while time.monotonic() < until:
             angle += 0.1
@@ -64,8 +76,10 @@ async def _client(url: str, volume: dict, size: int, until: float, latencies: li
             t0 = time.perf_counter()
             v = await c.update_scene(scene, camera={**cam, "position": pos}, interacting=True)
             while True:
-                f = await sub.next(timeout=60)
+                f = await sub.next(timeout=600)
                 n += 1
+                if arrivals is not None:
+                    arrivals.append(time.monotonic())
                 if f.header.get("version", 0) >= v.version:
                     break
             latencies.append((time.perf_counter() - t0) * 1e3)
@@ -87,27 +101,190 @@ async def _run(url: str, clients: int, seconds: float, volume: dict, size: int) 
             "frames_per_s": sum(frames) / elapsed, "frames_per_s_per_client": sum(frames) / elapsed / clients}
 
 
+def _dataset_volume(arg: str | None, default: dict) -> dict:
+    if not arg:
+        return default
+    return {"synthetic": {"kind": arg.split(":")[1]}} if arg.startswith("synthetic:") else {"path": arg}
+
+
+def _median(values: list[float]) -> float | None:
+    values = [v for v in values if isinstance(v, (int, float))]
+    return round(statistics.median(values), 2) if values else None
+
+
+def _stages(headers: list[dict]) -> dict:
+    return {k: _median([h.get(k) for h in headers]) for k in ("render_ms", "readback_ms", "encode_ms")}
+
+
+async def _drag(url: str, volume: dict, width: int, height: int, drag_s: float = 2.0, period_s: float = 0.033) -> dict:
+    """Open, first frame, a still in flight, a drag during it, release: the numbers of issue 11 item 1."""
+    from volserve_client import AsyncClient
+    async with AsyncClient.connect(url, timeout=600) as c:
+        t_open = time.perf_counter()
+        vol = await c.open_volume(**volume)
+        scene = await c.create_scene(vol)
+        cam = dict(scene.scene["camera"])
+        sub = await c.subscribe(scene, width, height, format="jpeg")
+        frames: list[tuple[float, dict]] = []
+        got = asyncio.Event()
+
+        async def reader() -> None:
+            async for f in sub:
+                frames.append((time.perf_counter(), f.header))
+                got.set()
+
+        task = asyncio.ensure_future(reader())
+
+        async def wait_frame(timeout: float = 600) -> None:
+            """The next frame, or the reader's error (frames.error) instead of a silent wait."""
+            got.clear()
+            waiter = asyncio.ensure_future(got.wait())
+            done, _ = await asyncio.wait({waiter, task}, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+            waiter.cancel()
+            if task in done:
+                task.result()
+                raise RuntimeError("the frame stream ended")
+            if not done:
+                raise TimeoutError(f"no frame in {timeout} s")
+
+        while not frames:
+            await wait_frame()
+        first = frames[0]
+        while not any(h.get("quality") == "still" for _, h in frames):
+            await wait_frame()
+        t_still0 = next(t for t, h in frames if h.get("quality") == "still")
+        open_still_s = t_still0 - t_open
+        still_headers = [h for _, h in frames if h.get("quality") == "still"]
+        pos = list(cam["position"])
+        r = math.hypot(pos[0], pos[2])
+        angle = math.atan2(pos[0], pos[2])
+
+        def camera(a: float) -> dict:
+            return {**cam, "position": [r * math.sin(a), pos[1], r * math.cos(a)]}
+
+        # A still of a new view: the drag below starts while it renders.
+        angle += 0.3
+        v_still = await c.update_scene(scene, camera=camera(angle))
+        await asyncio.sleep(0.15)
+        n_before = len(frames)
+        still_done_before_press = any(h.get("quality") == "still" and (h.get("version") or 0) >= v_still.version
+                                      for _, h in frames)
+        t_press = time.perf_counter()
+        first_drag_version = None
+        while time.perf_counter() - t_press < drag_s:
+            angle += 0.02
+            v = await c.update_scene(scene, camera=camera(angle), interacting=True)
+            if first_drag_version is None:
+                first_drag_version = v.version
+            await asyncio.sleep(period_s)
+        t_release = time.perf_counter()
+        v_end = await c.update_scene(scene, camera=camera(angle), interacting=False)
+        deadline = time.perf_counter() + 600
+        while time.perf_counter() < deadline and not any(
+                h.get("quality") == "still" and (h.get("version") or 0) >= v_end.version for _, h in frames):
+            try:
+                await wait_frame(5)
+            except TimeoutError:
+                pass
+        task.cancel()
+        drag = [(t, h) for t, h in frames[n_before:]
+                if (h.get("version") or 0) >= (first_drag_version or 0) and t <= t_release + 0.5]
+        in_drag = [(t, h) for t, h in drag if t <= t_release]
+        after = [t for t, h in frames if h.get("quality") == "still" and (h.get("version") or 0) >= v_end.version]
+        return {"scenario": "drag", "volume": volume, "size": [width, height],
+                "open_to_first_frame_ms": round((first[0] - t_open) * 1e3, 1),
+                "first_frame_quality": first[1].get("quality"), "first_frame_size": [first[1].get("width"),
+                                                                                      first[1].get("height")],
+                "open_to_still_ms": round(open_still_s * 1e3, 1), "still_stages": _stages(still_headers),
+                "still_done_before_press": still_done_before_press,
+                "press_to_first_frame_ms": round((drag[0][0] - t_press) * 1e3, 1) if drag else None,
+                "drag_frames": len(in_drag), "drag_s": round(t_release - t_press, 2),
+                "drag_frames_per_s": round(len(in_drag) / (t_release - t_press), 2),
+                "drag_frame_size": [in_drag[-1][1].get("width"), in_drag[-1][1].get("height")] if in_drag else None,
+                "drag_stages": _stages([h for _, h in in_drag]),
+                "release_to_still_ms": round((after[0] - t_release) * 1e3, 1) if after else None}
+
+
+async def _fair(url: str, volume: dict, seconds: float, still_size: int) -> dict:
+    """Three clients looping big stills, a fourth orbiting a 256² stream (issue 12, hole 5)."""
+    from volserve_client import AsyncClient
+    stop = time.monotonic() + seconds
+    stills = [0, 0, 0]
+
+    async def looper(i: int) -> None:
+        async with AsyncClient.connect(url, timeout=900) as c:
+            vol = await c.open_volume(**volume)
+            scene = await c.create_scene(vol)
+            while time.monotonic() < stop:
+                await c.render(scene, still_size, still_size, format="jpeg")
+                stills[i] += 1
+
+    loops = [asyncio.ensure_future(looper(i)) for i in range(3)]
+    await asyncio.sleep(min(2.0, seconds / 4))   # the stills are under way
+    latencies: list[float] = []
+    frames: list[int] = []
+    t0 = time.monotonic()
+    arrivals: list[float] = []
+    await _client(url, volume, 256, stop, latencies, frames, arrivals)
+    elapsed = time.monotonic() - t0
+    for t in loops:
+        t.cancel()
+    await asyncio.gather(*loops, return_exceptions=True)
+    gaps = [b - a for a, b in zip(arrivals, arrivals[1:])]
+    q = statistics.quantiles(latencies, n=20) if len(latencies) >= 2 else [float("nan")] * 19
+    return {"scenario": "fair", "still_size": still_size, "seconds": round(elapsed, 2), "volume": volume,
+            "stream_frames_per_s": round(sum(frames) / elapsed, 2), "stream_updates": len(latencies),
+            "stream_latency_ms_p50": round(statistics.median(latencies), 1) if latencies else None,
+            "stream_latency_ms_p95": round(q[18], 1), "stream_max_gap_s": round(max(gaps), 2) if gaps else None,
+            "stills_completed": sum(stills)}
+
+
 def main(args) -> int:
-    volume = {"synthetic": {"kind": "marschner_lobb"}}
-    if args.dataset:
-        d = args.dataset[0]
-        volume = {"synthetic": {"kind": d.split(":")[1]}} if d.startswith("synthetic:") else {"path": d}
+    scenarios = [s.strip() for s in (getattr(args, "scenario", None) or "orbit,drag,fair").split(",") if s.strip()]
+    data_dir = os.environ.get("VOLSERVE_DATA_DIR") or str(Path(__file__).resolve().parents[4] / "shared" / "datasets")
+    orbit_volume = _dataset_volume(args.dataset[0] if args.dataset else None, {"synthetic": {"kind": "marschner_lobb"}})
+    drag_volume = _dataset_volume(args.dataset[0] if args.dataset else None,
+                                  {"path": "aneurism.vti"} if (Path(data_dir) / "aneurism.vti").exists()
+                                  else {"synthetic": {"kind": "marschner_lobb"}})
     proc = None
     url = args.url
     if url is None:
-        proc, url = _start_server(os.environ.get("VOLSERVE_DATA_DIR") or
-                                  str(Path(__file__).resolve().parents[4] / "shared" / "datasets"))
+        proc, url = _start_server(data_dir)
+    rows = []
     try:
-        for n in sorted({1, args.clients}):
-            row = asyncio.run(_run(url, n, args.seconds, volume, 256))
+        for scenario in scenarios:
+            if scenario == "orbit":
+                for n in sorted({1, args.clients}):
+                    rows.append(asyncio.run(_run(url, n, args.seconds, orbit_volume, 256)))
+            elif scenario == "drag":
+                rows.append(asyncio.run(_drag(url, drag_volume, 1024, 821)))
+            elif scenario == "fair":
+                rows.append(asyncio.run(_fair(url, drag_volume, args.seconds, getattr(args, "still_size", 2048))))
+            else:
+                raise SystemExit(f"bench serve: unknown scenario {scenario!r} (orbit, drag, fair)")
+            row = rows[-1]
             if args.json:
                 print(json.dumps(row), flush=True)
             else:
-                print(f"{n} client(s): {row['updates']} updates, latency p50 {row['latency_ms_p50']:.1f} ms "
-                      f"p95 {row['latency_ms_p95']:.1f} ms, {row['frames_per_s']:.1f} frames/s "
-                      f"({row['frames_per_s_per_client']:.1f} per client)", flush=True)
+                print(_describe(row), flush=True)
     finally:
         if proc is not None:
             proc.send_signal(signal.SIGINT)
             proc.wait(10)
     return 0
+
+
+def _describe(row: dict) -> str:
+    if row.get("scenario") == "drag":
+        return (f"drag on {row['volume']} at {row['size'][0]}x{row['size'][1]}: first frame {row['open_to_first_frame_ms']} ms "
+                f"({row['first_frame_quality']} {row['first_frame_size']}), still {row['open_to_still_ms']} ms; "
+                f"press during a still -> first frame {row['press_to_first_frame_ms']} ms, "
+                f"{row['drag_frames_per_s']} drag frames/s ({row['drag_frame_size']}, stages {row['drag_stages']}), "
+                f"release -> still {row['release_to_still_ms']} ms (still stages {row['still_stages']})")
+    if row.get("scenario") == "fair":
+        return (f"3 clients looping {row['still_size']}^2 stills + one 256^2 stream: {row['stream_frames_per_s']} "
+                f"frames/s, latency p50 {row['stream_latency_ms_p50']} ms p95 {row['stream_latency_ms_p95']} ms, "
+                f"longest gap {row['stream_max_gap_s']} s; {row['stills_completed']} stills done")
+    return (f"{row['clients']} client(s): {row['updates']} updates, latency p50 {row['latency_ms_p50']:.1f} ms "
+            f"p95 {row['latency_ms_p95']:.1f} ms, {row['frames_per_s']:.1f} frames/s "
+            f"({row['frames_per_s_per_client']:.1f} per client)")

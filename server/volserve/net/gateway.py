@@ -32,10 +32,12 @@ import json
 import logging
 import mimetypes
 import os
+import shutil
 import signal
 import socket
 import ssl
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -80,6 +82,8 @@ SHUTDOWN_NOTICE_S = 1.0
 #: Longest URL path a static request may have. The page's longest path is under 40
 #: characters; 2048 is what browsers and proxies commonly allow. Longer gets 414.
 MAX_STATIC_PATH = 2048
+#: Threads serving static files (the page is ~30 small files; a browser opens 6 connections).
+STATIC_THREADS = 4
 #: Host names that are this machine whatever the DNS says (RFC 6761 ``localhost``).
 LOOPBACK_NAMES = frozenset({"localhost", "localhost.localdomain"})
 
@@ -235,10 +239,14 @@ class Gateway:
         self.ssl_context = _ssl_context(config.certfile, config.keyfile)
         self._server: Server | None = None
         self._worker_start: asyncio.Task | None = None
+        self._static_pool = ThreadPoolExecutor(STATIC_THREADS, thread_name_prefix="volserve-static")
 
     # -- lifecycle -----------------------------------------------------------------
     async def start(self) -> None:
         self.services.state_dir.mkdir(parents=True, exist_ok=True)
+        # Uploads belong to connections and none survives a restart: what a kill -9 left is garbage.
+        await asyncio.get_running_loop().run_in_executor(self.services.files, clean_uploads,
+                                                         self.services.uploads_dir)
         if not self.services.data_dir.is_dir():
             raise FileNotFoundError(f"data directory {self.services.data_dir} does not exist")
         # The worker starts in the background: the page and /healthz answer while EGL comes
@@ -290,6 +298,10 @@ class Gateway:
         for s in list(self.sessions):
             await s.close()
         await self.scheduler.stop()
+        if self.services._background:   # the sessions' upload removals: a clean stop leaves no upload behind
+            await asyncio.wait(set(self.services._background), timeout=SHUTDOWN_NOTICE_S * 2)
+        self._static_pool.shutdown(wait=False, cancel_futures=True)
+        self.services.files.shutdown(wait=False, cancel_futures=True)
         if self._worker_start is not None and not self._worker_start.done():
             self._worker_start.cancel()
         await self.jobs.close()
@@ -345,7 +357,8 @@ class Gateway:
             return self._health(self._authorized(request, parse_qs(parts.query)))
         if len(path) > MAX_STATIC_PATH:
             return _response(http.HTTPStatus.REQUEST_URI_TOO_LONG, b"path too long\n", "text/plain; charset=utf-8")
-        return await asyncio.to_thread(self._static, path)
+        # Its own threads: a stalled data disk (volume.list, uploads: Services.files) never holds the page.
+        return await asyncio.get_running_loop().run_in_executor(self._static_pool, self._static, path)
 
     def _health(self, details: bool = False) -> Response:
         """``{ok}`` for anyone (a load balancer needs no more); the rest only with the token.
@@ -360,7 +373,8 @@ class Gateway:
             body.update({"worker": {"pid": self.worker.pid, "restarts": self.worker.restarts,
                                     "error": self.worker.last_error, "gl": self.worker.info},
                          "connections": len(self.sessions), "volumes_loaded": len(self.services.volumes),
-                         "outbox_bytes": sum(o.nbytes for o in self.outboxes.values())})
+                         "outbox_bytes": sum(o.nbytes for o in self.outboxes.values()),
+                         "scheduler": self.scheduler.stats()})
         # 503 while frames cannot be made, so a load balancer or compose healthcheck sees it.
         status = http.HTTPStatus.OK if alive else http.HTTPStatus.SERVICE_UNAVAILABLE
         return _response(status, json.dumps(body).encode(), "application/json", {"Cache-Control": "no-store"})
@@ -458,6 +472,30 @@ class Gateway:
                 if not send.done():
                     send.cancel()
             outbox.done(n)
+
+
+def clean_uploads(uploads_dir: Path) -> int:
+    """Remove every upload left in ``uploads_dir`` (a kill -9 skips the per-connection cleanup); bytes freed."""
+    freed = 0
+    try:
+        entries = list(os.scandir(uploads_dir))
+    except FileNotFoundError:
+        return 0
+    for entry in entries:
+        try:
+            if entry.is_dir(follow_symlinks=False):
+                for root, _, files in os.walk(entry.path):
+                    freed += sum(os.lstat(os.path.join(root, f)).st_blocks * 512 for f in files)
+                shutil.rmtree(entry.path)
+            else:
+                freed += entry.stat(follow_symlinks=False).st_blocks * 512
+                os.unlink(entry.path)
+        except OSError as e:
+            log.warning("could not remove the stale upload %s: %s", entry.path, e)
+    if entries:
+        log.info("removed %d stale upload(s) (%d bytes) left in %s by an earlier run", len(entries), freed,
+                 uploads_dir)
+    return freed
 
 
 def _peer(ws: ServerConnection) -> str:

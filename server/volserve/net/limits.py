@@ -66,6 +66,13 @@ class Limits:
     # volumes committed from them, until closed): two max_volume_bytes volumes stored as files.
     # Past it a person closes an uploaded volume before sending the next. More -> -32002.
     max_upload_bytes_per_connection: int = 2 * GiB
+    # Bytes all connections together keep in uploads (the state dir's disk): four connections at
+    # their per-connection maximum. Past it, or when the disk has less free space than the upload
+    # plus upload_free_reserve_bytes, volume.upload answers -32009 (storage full) before any byte
+    # is written (issue 12, hole 8: 64 connections x 8 x 1 GiB had no bound).
+    max_upload_bytes_total: int = 8 * GiB
+    # Free space the uploads must leave on the state dir's disk (logs, the job store, the OS).
+    upload_free_reserve_bytes: int = 1 * GiB
     # Concurrent websocket connections: they all share one render worker; past ~64 each
     # gets too small a share to be interactive, so refuse (HTTP 503) rather than degrade all.
     max_connections: int = 64
@@ -91,6 +98,10 @@ class Limits:
     # count) is refused with -32002 at the field that asked for it. Stills run in parts
     # (net/scheduler.py), so even a frame at the bound shares the worker fairly.
     max_samples_per_frame: int = 2**35
+    # Samples along one ray at most (the same diagonal / world step): 2^20 is a ray through a
+    # 1024^3 volume at step 0.0017, far finer than any converged reference needs, and keeps the
+    # shader's step count (an int) far from overflowing. -32002 at /params/render/step.
+    max_samples_per_ray: int = 2**20
     # Frame-time target of interactive frames (ms): their image scale and step adapt to it
     # (ParaView's LOD, render/workload.py), and each part of a still takes about this long, so a
     # drag that starts while a still renders waits at most one part. 50 ms is 20 frames/s, the

@@ -151,8 +151,9 @@ class FrameScheduler:
         self._wake = asyncio.Event()
         self._task: asyncio.Task | None = None
         self._drops: set[asyncio.Task] = set()
-        #: jobs served per session id, for tests and /healthz
+        #: jobs served per session id in the rotation, for tests; and in all
         self.served: dict[str, int] = {}
+        self.total_served = 0
         #: jobs abandoned (stills dropped mid-way), for tests and stats
         self.abandoned = 0
         self.busy = False
@@ -173,6 +174,7 @@ class FrameScheduler:
             acct.lanes.remove(lane)
             if not acct.lanes:
                 del self._sessions[lane.session_id]
+                self.served.pop(lane.session_id, None)   # per-session counts live as long as the session
 
     def wake(self) -> None:
         """Some lane may have become ready."""
@@ -196,6 +198,11 @@ class FrameScheduler:
             await self._drop_job(job_id)
         except Exception as e:  # noqa: BLE001 - best effort: a lost job is evicted by the worker anyway
             log.debug("drop_job %s: %s", job_id, e)
+
+    def stats(self) -> dict:
+        """For /healthz details: sessions in the rotation, jobs served and stills abandoned."""
+        return {"sessions": len(self._sessions), "served": self.total_served, "abandoned": self.abandoned,
+                "busy": self.busy, "part_ms": round(self.part_s * 1e3, 1), "target_ms": round(self.target_s * 1e3, 1)}
 
     def account(self, session_id: str) -> dict:
         """Virtual time and worker seconds of one session (tests, /healthz)."""
@@ -238,6 +245,7 @@ class FrameScheduler:
             acct.lanes.append(lane)
             self._sessions[sid] = self._sessions.pop(sid)
             self.served[sid] = self.served.get(sid, 0) + 1
+            self.total_served += 1
             return sid, job
 
     def _pick_lane(self, acct: _Account, lanes: list[tuple[int, Lane]]) -> Lane:
@@ -605,7 +613,10 @@ class FrameStream:
             rung = fields.get("lod", {}).get("rung") if isinstance(fields.get("lod"), dict) else None
             return FrameJob(request, deliver=lambda h, p: self._delivered(fields, True, h, p, rung),
                             fail=lambda e: self._failed(fields, e))
-        still = _Still(self.session_id, request, self._scheduler.part_s, preview=self.preview)
+        # A preview only where the person sees no recent frame of this view: not after a drag,
+        # whose last coarse frame is on screen until the still arrives.
+        still = _Still(self.session_id, request, self._scheduler.part_s,
+                       preview=self.preview and not self._last_quality_interactive)
         self._still = (still, fields)
         self._still_stale = False
         return FrameJob(still.part_request(), deliver=lambda h, p: self._part_delivered(still, fields, h, p),

@@ -25,6 +25,7 @@ import logging
 import math
 import secrets
 import uuid
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Awaitable, Callable, Protocol
@@ -58,6 +59,10 @@ class RenderBackend(Protocol):
     async def render(self, request: dict) -> tuple[dict, bytes]: ...
     async def drop_scene(self, scene_id: str) -> None: ...
     async def drop_volume(self, key: str) -> None: ...
+
+
+#: Threads of Services.files: listings and upload chunks of a few connections at once.
+FILE_THREADS = 4
 
 
 def new_id(prefix: str) -> str:
@@ -123,6 +128,12 @@ class Services:
     thumbnails: ThumbnailCache = field(default_factory=ThumbnailCache)
     dispatcher: Dispatcher | None = None
     _background: set[asyncio.Task] = field(default_factory=set)
+    #: the open connections (server-wide upload quota)
+    sessions: set = field(default_factory=set)
+    #: threads for data-dir listings and upload files, apart from static files (the gateway's own
+    #: pool) and from asyncio's default executor: a stalled disk fills this one only (issue 12, hole 7)
+    files: ThreadPoolExecutor = field(default_factory=lambda: ThreadPoolExecutor(FILE_THREADS,
+                                                                                 thread_name_prefix="volserve-files"))
 
     def __post_init__(self) -> None:
         self.data_dir = Path(self.data_dir).resolve()
@@ -135,6 +146,26 @@ class Services:
     @property
     def uploads_dir(self) -> Path:
         return self.state_dir / "uploads"
+
+    async def in_files(self, fn: Callable[..., Any], *args: Any, timeout: float | None = None,
+                       what: str = "file access") -> Any:
+        """Run blocking file I/O in the ``files`` pool; past ``timeout`` the call answers -32002
+        (``load_timeout_s``) and its thread is left to finish (the pool is bounded)."""
+        fut = asyncio.get_running_loop().run_in_executor(self.files, fn, *args)
+        if timeout is None:
+            return await fut
+        try:
+            return await asyncio.wait_for(asyncio.shield(fut), timeout)
+        except asyncio.TimeoutError:
+            fut.add_done_callback(lambda f: f.cancelled() or f.exception())
+            raise LimitExceeded("load_timeout_s", timeout, self.limits.load_timeout_s, message=(
+                f"{what} took longer than load_timeout_s={self.limits.load_timeout_s} s (a stalled disk or network "
+                "mount?)")) from None
+
+    def upload_bytes_total(self) -> int:
+        """Bytes all connections keep in uploads (in progress and committed)."""
+        from .uploads import upload_bytes
+        return sum(upload_bytes(s) for s in self.sessions)
 
     def background(self, coro: Awaitable[Any]) -> None:
         """Run housekeeping (worker drops) without making a client wait for it."""
@@ -192,6 +223,7 @@ class Session:
         self.scenes: dict[str, HeldScene] = {}
         self.subscriptions: dict[str, tuple[FrameStream, str]] = {}
         self.uploads: dict[str, Upload] = {}
+        services.sessions.add(self)
         self.stills = StillLane(self.id, services.scheduler)
         services.scheduler.add_lane(self.stills)
         self._tasks: set[asyncio.Task] = set()
@@ -314,6 +346,7 @@ class Session:
         if self.closed:
             return
         self.closed = True
+        self.services.sessions.discard(self)
         self.subscriber.close()
         self._notifier.cancel()
         for task in list(self._tasks):
@@ -367,7 +400,7 @@ class Session:
     def remove_file(self, path: Path) -> None:
         """Delete an upload's file, or its folder of files (net/uploads.py), in the background."""
         from .uploads import remove_tree
-        self.services.background(asyncio.to_thread(remove_tree, path))
+        self.services.background(self.services.in_files(remove_tree, path))
 
     def delete_scene(self, sid: str) -> None:
         """Forget a scene: its subscriptions end and the worker drops its state."""
@@ -385,6 +418,14 @@ class Session:
 
     def check_samples(self, scene_id: str, width: int, height: int, path: str, step: float | None = None) -> None:
         """Refuse a frame above ``limits.max_samples_per_frame`` (-32002 at ``path``; issue 12, hole 4)."""
+        per_ray = self.frame_samples(scene_id, 1, 1, step)
+        if per_ray > self.limits.max_samples_per_ray:
+            st = self.scenes[scene_id].scene.render.step if step is None else step
+            raise LimitExceeded("max_samples_per_ray", per_ray, self.limits.max_samples_per_ray,
+                                path="/params/render/step" if path.endswith("/step") else path, message=(
+                                    f"render.step {st:g} takes {per_ray} samples along a ray through this volume, "
+                                    f"more than max_samples_per_ray={self.limits.max_samples_per_ray}: use a "
+                                    "coarser step"))
         n = self.frame_samples(scene_id, width, height, step)
         limit = self.limits.max_samples_per_frame
         if n > limit:

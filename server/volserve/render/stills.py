@@ -41,6 +41,10 @@ MAX_JOB_BYTES = 768 << 20
 FIRST_BAND_FRACTION = 1 / 32
 #: A band grows at most this much over the previous one (per-row cost varies across the image).
 MAX_GROWTH = 4.0
+#: Bands are at least this many rows and end on GL rows that are multiples of it (llvmpipe bins
+#: in 64-pixel tiles and shades 4-row stamps; measured on aneurism 1024x821: 3-row bands cost 1.55x
+#: the one-shot frame, 32-row bands within the run-to-run noise of it, ~20 % on this shared CPU).
+BAND_ALIGN = 32
 
 
 @dataclass
@@ -86,8 +90,11 @@ class StillJob:
             rows = budget_s / max(s_per_sample * samples_per_row, 1e-9)
         else:
             rows = self.height * FIRST_BAND_FRACTION
-        n = max(1, min(self.height - self.next_row, int(math.floor(rows))))
-        return self.next_row, self.next_row + n
+        y0 = self.next_row
+        y1 = min(self.height, y0 + max(BAND_ALIGN, int(math.floor(rows))))
+        # Snap the band's end to a GL row (counted from the bottom) that is a multiple of BAND_ALIGN.
+        y1 = min(self.height, self.height - BAND_ALIGN * ((self.height - y1) // BAND_ALIGN))
+        return y0, max(y0 + 1, y1)
 
     def advance(self, rows: tuple[int, int], seconds: float) -> None:
         y0, y1 = rows

@@ -8,15 +8,18 @@ the spec that every render request carries again.
 from __future__ import annotations
 
 import asyncio
+import errno
 import json
 import logging
 import os
+import shutil
 from typing import Callable
 
 from ...volume import VolumeError
 from ...volume.readers import list_datasets
 from ...volume.synthetic import describe_synthetic
-from ..errors import BadVolume, Cancelled, InvalidParams, LimitExceeded, RpcError, UnknownId, UploadError
+from ..errors import (BadVolume, Cancelled, InvalidParams, LimitExceeded, RpcError, StorageFull, UnknownId,
+                      UploadError)
 from ..protocol import ITEMSIZE, current_request
 from ..session import OpenVolume, Session, new_id, render_error
 from ..uploads import cancel_load, file_upload, raw_upload, remove_tree, track_load, upload_bytes
@@ -30,7 +33,9 @@ log = logging.getLogger("volserve.net.session")
         concurrent=True)
 async def volume_list(session: Session, params: dict) -> dict:
     try:
-        datasets = await asyncio.to_thread(list_datasets, session.services.data_dir)
+        datasets = await session.services.in_files(list_datasets, session.services.data_dir,
+                                                   timeout=session.limits.load_timeout_s,
+                                                   what="listing the data directory")
     except VolumeError as e:
         log.warning("volume.list: %s", e)
         datasets = []
@@ -187,9 +192,49 @@ async def volume_upload(session: Session, params: dict) -> dict:
                                 f"this upload ({up.nbytes} bytes) and the {held} bytes this connection already keeps "
                                 f"in uploads exceed max_upload_bytes_per_connection="
                                 f"{limits.max_upload_bytes_per_connection}; close an uploaded volume first"))
-    await asyncio.to_thread(up.create)
+    check_storage(session, up.nbytes, where)
+    try:
+        await session.services.in_files(up.create)
+    except OSError as e:
+        session.services.background(session.services.in_files(remove_tree, up.root))
+        raise storage_error(e, up.id, where) from None
     session.uploads[uid] = up
     return up.result()
+
+
+def check_storage(session: Session, nbytes: int, where: str) -> None:
+    """Server-wide: the uploads of every connection within max_upload_bytes_total, and room on the
+    disk for this one plus upload_free_reserve_bytes; -32009 otherwise, before a byte is written."""
+    limits = session.limits
+    total = session.services.upload_bytes_total()
+    if total + nbytes > limits.max_upload_bytes_total:
+        raise StorageFull(f"uploads of all connections would hold {total + nbytes} bytes, more than "
+                          f"max_upload_bytes_total={limits.max_upload_bytes_total}; try again later or close "
+                          "uploaded volumes", path=where, reason="quota",
+                          data={"limit": "max_upload_bytes_total", "value": total + nbytes,
+                                "max": limits.max_upload_bytes_total})
+    uploads = session.services.uploads_dir
+    try:
+        free = shutil.disk_usage(uploads if uploads.exists() else uploads.parent).free
+    except OSError:
+        return
+    if nbytes + limits.upload_free_reserve_bytes > free:
+        raise StorageFull(f"the server's disk has {free} bytes free, not enough for {nbytes} bytes and the "
+                          f"reserve of upload_free_reserve_bytes={limits.upload_free_reserve_bytes}",
+                          path=where, reason="disk", data={"free": free, "bytes": nbytes})
+
+
+def storage_error(e: OSError, upload: str, where: str | None, offset: int | None = None) -> RpcError:
+    """ENOSPC/EDQUOT -> -32009 naming the upload (and chunk); other OS errors stay internal."""
+    if e.errno not in (errno.ENOSPC, errno.EDQUOT):
+        raise e
+    at = "" if offset is None else f" at offset {offset}"
+    data: dict = {"upload": upload, "errno": errno.errorcode.get(e.errno, str(e.errno))}
+    if offset is not None:
+        data["offset"] = offset
+    return StorageFull(f"upload {upload}: the server's disk is full ({os.strerror(e.errno)}){at}; the chunk was "
+                       "not stored, send it again once space is free (or volume.cancel the upload)",
+                       path=where, reason="disk full", data=data)
 
 
 async def upload_chunk(session: Session, header: dict, payload: bytes) -> None:
@@ -208,7 +253,10 @@ async def upload_chunk(session: Session, header: dict, payload: bytes) -> None:
     if len(payload) != expected:
         raise UploadError(f"upload {up.id}: chunk at offset {offset} has {len(payload)} bytes, "
                           f"expected {expected}", data={"upload": up.id, "offset": offset})
-    await asyncio.to_thread(up.write, offset, payload)
+    try:
+        await session.services.in_files(up.write, offset, payload)
+    except OSError as e:
+        raise storage_error(e, up.id, "/offset", offset) from None
     up.received.add(offset // up.chunk)
 
 
@@ -231,7 +279,7 @@ async def volume_commit(session: Session, params: dict) -> dict:
     root = up.root
 
     def remove() -> None:
-        session.services.background(asyncio.to_thread(remove_tree, root))
+        session.services.background(session.services.in_files(remove_tree, root))
 
     up.committing = asyncio.get_running_loop().create_future()  # chunks are refused from now on
     try:
@@ -263,7 +311,7 @@ async def volume_cancel(session: Session, params: dict) -> dict:
             raise UnknownId("upload", uid, path="/params/upload")
         if up.committing is None:
             del session.uploads[uid]
-            session.services.background(asyncio.to_thread(remove_tree, up.root))
+            session.services.background(session.services.in_files(remove_tree, up.root))
             return {"cancelled": True, "phase": "upload"}
         up.cancelled = True
         return {"cancelled": cancel_load(session, f"upload:{uid}"), "phase": "loading"}
