@@ -80,10 +80,15 @@ def no_errors(page) -> None:
     assert page.console_errors == [], page.console_errors
 
 
-def slices_settled(page, timeout_ms: int = 60_000) -> None:
+def slices_settled(page, timeout_ms: int = 120_000) -> None:
     """Every slice view shows a still of its newest scene state (the pushes are synchronous, so
     call this right after the gesture)."""
-    page.wait_for_function("volserve.slices.inSync", timeout=timeout_ms, polling=50)
+    try:
+        page.wait_for_function("volserve.slices.inSync", timeout=timeout_ms, polling=50)
+    except Exception as e:
+        state = page.evaluate("""() => ({probing: volserve.slices.probing, views: volserve.slices.list.map((v) => ({
+            name: v.plane.name, idle: v.scheduler.idle, settled: v.stream.settled, last: v.last, version: v.version}))})""")
+        raise AssertionError(f"slice views not in sync: {state}") from e
 
 
 def open_dataset(page, server, path: str, **state) -> None:

@@ -85,7 +85,10 @@ class SliceView {
     this.readout = document.createElement('span');
     this.readout.className = 'slice-readout';
     this.readout.setAttribute('aria-live', 'off');
-    this.el.append(this.canvas, this.overlay, this.title, this.readout);
+    const stage = document.createElement('div');
+    stage.className = 'slice-stage';
+    stage.append(this.canvas, this.overlay, this.title);
+    this.el.append(stage, this.readout);
     this.ctx = this.canvas.getContext('2d', { alpha: false });
     this.octx = this.overlay.getContext('2d');
     this.maxSide = 768;
@@ -310,7 +313,7 @@ class SliceView {
     ctx.textBaseline = 'middle';
     const m = 10 * dpr;
     outlinedText(ctx, directionLabel(labels, up), W / 2, m, dpr);
-    outlinedText(ctx, directionLabel(labels, scale(up, -1)), W / 2, H - m - 22 * dpr, dpr);
+    outlinedText(ctx, directionLabel(labels, scale(up, -1)), W / 2, H - m, dpr);
     outlinedText(ctx, directionLabel(labels, scale(right, -1)), m, H / 2, dpr);
     outlinedText(ctx, directionLabel(labels, right), W - m, H / 2, dpr);
     // Ruler.
@@ -332,7 +335,9 @@ class SliceView {
     }
     ctx.restore();
     const cam = this.camera();
-    this.scaleBar = drawScaleBar(ctx, W / 2, H - 8 * dpr, cam.height / H, W * 0.3, dpr);
+    // Bottom right (the bottom centre holds the orientation label).
+    const maxBar = W * 0.28;
+    this.scaleBar = drawScaleBar(ctx, W - maxBar / 2 - 8 * dpr, H - 8 * dpr, cam.height / H, maxBar, dpr);
   }
 
   rulerLength() {
