@@ -353,3 +353,25 @@ def test_all_splat_variants_compile(renderer):
                 n += 1
     ctx.program(vertex_shader=source("fullscreen.vert"), fragment_shader=source("splat_resolve.frag")).release()
     assert n == 12 + 36
+
+
+def test_layered_popping_at_a_45_degree_flip_is_the_methods(renderer):
+    """Across the 45-degree flip of the layer axis (views 0.1 degree apart) splat_layered's image
+    changes over 3x as much as the float64 reference's, and its float64 model changes as much
+    as it does: the popping comes from the method (kappa is exact only for rays along the layer
+    axis; at the flip the shear is 1 on both sides, along different axes), not from the GL
+    implementation. Measured (Marschner–Lobb 33^3, 48^2, orthographic, elevation 20): GL 5.9e-3,
+    model 5.8e-3, reference 0.9e-3, splat_axis 3.9e-3; at 20 degrees (no flip) all 1.5e-3."""
+    from volserve.bench.splat import covered_change
+    from volserve.splat.reference import layered_model
+    vol = make_synthetic({"kind": "marschner_lobb", "size": 33})
+    cam0 = framing_camera(vol.extent, direction=(0.0, 0.0, 1.0), projection="orthographic")
+    n = 48
+    scenes = [_scene(ML_TF, cam0.orbit(a, 20.0), "splat_layered") for a in (44.95, 45.05)]
+    axes = [make_plan(sc, VolumeMeta.of(vol), n, n).passes[1].uniforms["u_sheet_n"] for sc in scenes]
+    assert axes[0] != axes[1], "the two views must lie on either side of the flip"
+    c_gl = covered_change(*[renderer.render(sc, vol, n, n) for sc in scenes])
+    c_model = covered_change(*[layered_model(sc, vol, n, n) for sc in scenes])
+    c_ref = covered_change(*[render_reference(sc, vol, n, n, step=1 / 16, jitter="midpoint") for sc in scenes])
+    assert c_gl > 3 * c_ref, (c_gl, c_ref)
+    assert abs(c_gl - c_model) < 0.1 * c_model, (c_gl, c_model)

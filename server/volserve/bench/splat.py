@@ -5,8 +5,8 @@ Per dataset (``--dataset``, repeatable):
 * **splats**: the effective splat count of each splatter (the voxels its removal rule keeps,
   splat/buckets.py) beside the thesis's own-value count (voxels whose own value the TF
   shows, Table 5.1's notion) and the voxel count.
-* **rotation**: ``--frames`` frames (125) of one full turn about the camera's up axis at a
-  constant angular step, ``--size`` pixels square (512), elevation ``--elevation``, for every
+* **rotation**: ``--frames`` frames (125) of one full turn about the volume's y axis (camera
+  from +z, y up, tilted by ``--elevation``) at a constant angular step, ``--size`` pixels square (512), elevation ``--elevation``, for every
   renderer of ``--renderer`` in this one run (``name:step`` sets one renderer's step, e.g.
   ``splat_view:0.5``, 2x z-supersampling); mean frames per second (frames over wall time,
   read-back included, after one warm-up frame) and its ratio to ``splat_view``.
@@ -147,7 +147,9 @@ def run(args) -> list[dict]:
         vol = volume_from_arg(ds)
         base = {"dataset": vol.name, "dims": list(vol.dims)}
         emit({"kind": "splats", **base, **splat_counts(vol)})
-        cam0 = framing_camera(vol.extent)
+        # From +z with y up, turned about y: the view's major axis alternates between x and z at
+        # 45 + 90k degrees (y never leads below 45 degrees of elevation).
+        cam0 = framing_camera(vol.extent, direction=(0.0, 0.0, 1.0))
         angles = orbit_angles(frames)
         cams = [cam0.orbit(a, args.elevation) for a in angles]
         flips = [k for k in range(1, frames) if axis_of(cams[k], vol, size) != axis_of(cams[k - 1], vol, size)]
