@@ -31,6 +31,7 @@ from test_hardening import Server
 from volserve.net.gateway import ServerConfig
 from volserve.net.limits import Limits
 from volserve_client import AsyncClient
+from volserve_client.client import ConnectError
 from volserve_proto.errors import LimitExceeded, StorageFull
 from volserve_proto.framing import pack_binary
 
@@ -221,3 +222,57 @@ def test_stuck_file_threads_hold_neither_the_page_nor_the_listing(tmp_path):
     assert status == 200
     assert err.data["limit"] == "load_timeout_s" and took < 5, (err, took)
     assert hello.limits
+
+
+# -- issue 12 hole 10: refused handshakes say when to retry; the Python client comes back -------------
+
+def test_a_full_server_answers_503_with_retry_after(tmp_path):
+    srv = _server(tmp_path, "--limit", "max_connections=1")
+    try:
+        async def go():
+            async with connect(srv):
+                with pytest.raises(ConnectError) as e:
+                    await AsyncClient.connect(f"ws://127.0.0.1:{srv.port}/ws", token=TOKEN)
+                return e.value
+        err = asyncio.run(go())
+    finally:
+        srv.stop()
+    assert err.status == 503 and err.retry_after == 5
+
+
+def test_the_python_client_reconnects_and_restores_its_scenes(tmp_path, monkeypatch):
+    import test_hardening
+    srv = _server(tmp_path)
+    port = srv.port
+    colour = [0.9, 0.1, 0.4, 1.0]
+
+    async def go():
+        nonlocal srv
+        c = await AsyncClient.connect(f"ws://127.0.0.1:{port}/ws", token=TOKEN, timeout=60, reconnect=True)
+        vol = await c.open_volume(synthetic={"kind": "sphere", "size": 8})
+        scene = await c.create_scene(vol, render={"background": colour})
+        await c.update_scene(scene, camera={"fov": 25.0})
+        sub = await c.subscribe(scene, 8, 8, format="raw")
+        before = (await sub.next(30)).array()[0, 0]
+        srv.proc.send_signal(signal.SIGKILL)                  # the server dies...
+        srv.proc.wait(10)
+        monkeypatch.setattr(test_hardening, "_free_port", lambda: port)
+        srv = await asyncio.to_thread(_server, tmp_path)      # ...and comes back on the same port
+        v = await c.update_scene(scene, camera={"position": [0.0, 0.5, 3.0]})   # the caller's ids still work
+        got = await c.get_scene(scene)
+        while True:
+            f = await sub.next(60)
+            if (f.version or 0) >= v.version:
+                break
+        after = f.array()[0, 0]
+        info = await c.volume_info(vol)
+        await c.close()
+        return c.reconnects, before, after, got, info
+    try:
+        n, before, after, got, info = asyncio.run(go())
+    finally:
+        srv.stop()
+    assert n == 1
+    assert np.allclose(before, after) and np.allclose(after, colour, atol=1e-6)   # the restored scene's colour
+    assert got.scene["camera"]["fov"] == 25.0 and got.scene["render"]["background"] == colour
+    assert tuple(info.dims) == (8, 8, 8)

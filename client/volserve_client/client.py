@@ -318,6 +318,10 @@ class JobEvent:
         return self.method == "job.finished"
 
 
+#: Params fields that hold object ids (mapped to the current connection's after a reconnection).
+_ID_FIELDS = frozenset({"id", "volume", "scene", "subscription"})
+
+
 def _id(obj: Any) -> str:
     return obj if isinstance(obj, str) else obj.id
 
@@ -380,26 +384,58 @@ class AsyncClient:
         self.notifications: asyncio.Queue[dict] = asyncio.Queue()
         self._job_watches: dict[str, list[asyncio.Queue]] = {}
         self.closed_reason: str | None = None
+        # Reconnection (connect(reconnect=True)): what to restore, and ids as the caller knows them
+        # (the first connection's) -> ids on the current connection, and back.
+        self._redial: tuple | None = None
+        self._reconnecting: asyncio.Task | None = None
+        self._connected = asyncio.Event()
+        self._connected.set()
+        self._now: dict[str, str] = {}
+        self._orig: dict[str, str] = {}
+        self._held: dict[str, dict] = {"volumes": {}, "scenes": {}, "subscriptions": {}}
+        #: times the connection was restored
+        self.reconnects = 0
         self._reader = asyncio.ensure_future(self._read())
 
     @classmethod
     def connect(cls, url: str, token: str | None = None, *, validate: bool | None = None, timeout: float = 120.0,
-                open_timeout: float = 10.0) -> _Connect:
-        return _Connect(url, token, {"validate": validate, "timeout": timeout, "open_timeout": open_timeout})
+                open_timeout: float = 10.0, reconnect: bool = False) -> _Connect:
+        """``reconnect``: when the connection drops, connect again (backoff, honouring a 503's
+        Retry-After) and restore what this client opened: volumes by path or synthetic spec,
+        scenes as the server last described them, frame streams (the page does the same). Ids
+        the caller holds keep working; calls made meanwhile wait for the new connection, calls in
+        flight when it dropped raise ConnectionError. Uploaded volumes are not restored."""
+        return _Connect(url, token, {"validate": validate, "timeout": timeout, "open_timeout": open_timeout,
+                                     "reconnect": reconnect})
+
+    @classmethod
+    async def _dial(cls, url: str, token: str | None, open_timeout: float) -> ClientConnection:
+        headers = {"Authorization": f"Bearer {token}"} if token else None
+        try:
+            return await ws_connect(url, additional_headers=headers, max_size=None, compression=None,
+                                    open_timeout=open_timeout)
+        except InvalidStatus as e:
+            status = e.response.status_code
+            err = ConnectError(f"{url}: server refused the connection with HTTP {status}"
+                               + (" (missing or wrong token)" if status == 401 else ""), status)
+            try:
+                err.retry_after = float(e.response.headers.get("Retry-After", ""))
+            except ValueError:
+                pass
+            raise err from None
 
     @classmethod
     async def _open(cls, url: str, token: str | None, kwargs: dict) -> "AsyncClient":
-        headers = {"Authorization": f"Bearer {token}"} if token else None
-        try:
-            ws = await ws_connect(url, additional_headers=headers, max_size=None, compression=None,
-                                  open_timeout=kwargs["open_timeout"])
-        except InvalidStatus as e:
-            status = e.response.status_code
-            raise ConnectError(f"{url}: server refused the connection with HTTP {status}"
-                               + (" (missing or wrong token)" if status == 401 else ""), status) from None
-        return cls(ws, validate=kwargs["validate"], timeout=kwargs["timeout"])
+        ws = await cls._dial(url, token, kwargs["open_timeout"])
+        client = cls(ws, validate=kwargs["validate"], timeout=kwargs["timeout"])
+        if kwargs.get("reconnect"):
+            client._redial = (url, token, kwargs["open_timeout"])
+        return client
 
     async def close(self) -> None:
+        self._redial = None   # closing on purpose: no reconnection
+        if self._reconnecting is not None:
+            self._reconnecting.cancel()
         await self._ws.close()
         try:
             await self._reader
@@ -433,8 +469,115 @@ class AsyncClient:
                 if not fut.done():
                     fut.set_exception(err)
             self._pending.clear()
-            for q in self._streams.values():
-                q.put_nowait(_CLOSED)
+            if self._redial is not None:
+                self._connected.clear()
+                self._reconnecting = asyncio.ensure_future(self._reconnect())
+            else:
+                for q in self._streams.values():
+                    q.put_nowait(_CLOSED)
+
+    async def _reconnect(self, first_s: float = 0.5, max_s: float = 10.0) -> None:
+        """Dial again until it works, then restore volumes, scenes and streams (see :meth:`connect`)."""
+        assert self._redial is not None
+        url, token, open_timeout = self._redial
+        delay = first_s
+        while self._redial is not None:
+            try:
+                ws = await self._dial(url, token, open_timeout)
+            except (OSError, ConnectError, asyncio.TimeoutError) as e:
+                wait = max(delay, float(getattr(e, "retry_after", 0.0) or 0.0))
+                log.info("reconnecting to %s in %.1f s: %s", url, wait, e)
+                await asyncio.sleep(wait)
+                delay = min(max_s, delay * 2)
+                continue
+            self._ws = ws
+            self.closed_reason = None
+            self._reader = asyncio.ensure_future(self._read())
+            try:
+                await self._restore()
+            except (ConnectionError, RpcError) as e:
+                log.warning("restoring after a reconnection failed: %s", e)
+                await ws.close()
+                continue
+            self.reconnects += 1
+            self._connected.set()
+            log.info("reconnected to %s (%d time(s))", url, self.reconnects)
+            return
+
+    async def _restore(self) -> None:
+        held = self._held
+        for orig, spec in list(held["volumes"].items()):
+            if spec is None:
+                continue   # an upload: its bytes are not kept here
+            r = await self._call_now("volume.open", spec)
+            self._alias(orig, r["id"])
+        for orig, rec in list(held["scenes"].items()):
+            volume = self._now.get(rec["volume"], rec["volume"])
+            if held["volumes"].get(rec["volume"]) is None:
+                continue
+            parts = {k: v for k, v in rec["scene"].items() if k != "volume"}
+            r = await self._call_now("scene.create", {"volume": volume, **parts})
+            self._alias(orig, r["id"])
+        for orig, params in list(held["subscriptions"].items()):
+            if params["scene"] not in self._now and params["scene"] not in held["scenes"]:
+                continue
+            r = await self._call_now("frames.subscribe", {**params, "scene": self._now.get(params["scene"],
+                                                                                            params["scene"])})
+            self._alias(orig, r["subscription"])
+
+    def _alias(self, orig: str, now: str) -> None:
+        old = self._now.get(orig)
+        if old is not None:
+            self._orig.pop(old, None)
+        self._now[orig] = now
+        self._orig[now] = orig
+
+    async def _call_now(self, method: str, params: dict) -> Any:
+        """A call on the current connection, before it counts as restored (no waiting, no bookkeeping)."""
+        rid = next(self._ids)
+        fut: asyncio.Future = asyncio.get_running_loop().create_future()
+        self._pending[rid] = fut
+        try:
+            await self._ws.send(dumps(request_message(rid, method, params)))
+            reply = await asyncio.wait_for(fut, self.timeout)
+        except ConnectionClosed as e:
+            raise ConnectionError(f"connection to the server closed: {e}") from None
+        finally:
+            self._pending.pop(rid, None)
+        if "error" in reply:
+            raise from_wire(reply["error"])
+        return reply["result"]
+
+    def _to_now(self, params: dict) -> dict:
+        if not self._now:
+            return params
+        return {k: (self._now.get(v, v) if k in _ID_FIELDS and isinstance(v, str) else v) for k, v in params.items()}
+
+    def _keep(self, method: str, params: dict, result: Any) -> None:
+        """What a reconnection restores, kept under the ids the caller knows."""
+        if self._redial is None or not isinstance(result, dict):
+            return
+        held, orig = self._held, (lambda i: self._orig.get(i, i))
+        if method == "volume.open":
+            held["volumes"][orig(result["id"])] = {k: params[k] for k in ("path", "synthetic") if k in params}
+        elif method == "volume.commit":
+            held["volumes"][orig(result["id"])] = None
+        elif method == "volume.close":
+            held["volumes"].pop(orig(params["id"]), None)
+        elif method in ("scene.create", "scene.get"):
+            sid = orig(result["id"])
+            held["scenes"][sid] = {"volume": orig(result["scene"].get("volume", params.get("volume", ""))),
+                                   "scene": dict(result["scene"])}
+        elif method == "scene.update":
+            rec = held["scenes"].get(orig(result["id"]))
+            if rec is not None:
+                rec["scene"].update(result.get("scene", {}))
+        elif method == "scene.delete":
+            held["scenes"].pop(orig(params["id"]), None)
+        elif method == "frames.subscribe":
+            held["subscriptions"][orig(result["subscription"])] = {**params, "scene": orig(params["scene"])}
+        elif method == "frames.unsubscribe":
+            held["subscriptions"].pop(orig(params["subscription"]), None)
 
     def _stream_queue(self, sub: str) -> asyncio.Queue:
         q = self._streams.get(sub)
@@ -447,7 +590,8 @@ class AsyncClient:
         if isinstance(msg, dict) and "method" in msg and "id" not in msg:
             if msg["method"] == "frames.error":
                 p = msg.get("params", {})
-                self._stream_queue(p.get("subscription", "")).put_nowait(from_wire(p.get("error", {})))
+                sub = p.get("subscription", "")
+                self._stream_queue(self._orig.get(sub, sub)).put_nowait(from_wire(p.get("error", {})))
             elif msg["method"].startswith("job.") and self._job_watches.get(msg.get("params", {}).get("id")):
                 for q in self._job_watches[msg["params"]["id"]]:
                     q.put_nowait(msg)
@@ -474,20 +618,26 @@ class AsyncClient:
         if header.get("request") is not None:
             self._request_frames[header["request"]] = Frame(header, payload)
         elif header.get("subscription") is not None:
-            if header["subscription"] in self._closed_streams:
+            sub = self._orig.get(header["subscription"], header["subscription"])
+            if sub in self._closed_streams:
                 return
-            self._stream_queue(header["subscription"]).put_nowait(Frame(header, payload))
+            if self._orig:
+                header = {**header, "subscription": sub, "scene": self._orig.get(header.get("scene"), header.get("scene"))}
+            self._stream_queue(sub).put_nowait(Frame(header, payload))
 
     # -- calling -------------------------------------------------------------------
     async def _request(self, method: str, params: dict | None = None, timeout: float | None = None) -> tuple[int, Any]:
         params = {} if params is None else params
         if self.validate:
             await self._validate(method, params)
+        if not self._connected.is_set():   # reconnecting: wait for the restored connection
+            await asyncio.wait_for(self._connected.wait(), timeout or self.timeout)
+        sent = self._to_now(params)
         rid = next(self._ids)
         fut: asyncio.Future = asyncio.get_running_loop().create_future()
         self._pending[rid] = fut
         try:
-            await self._ws.send(dumps(request_message(rid, method, params)))
+            await self._ws.send(dumps(request_message(rid, method, sent)))
             reply = await asyncio.wait_for(fut, timeout or self.timeout)
         except ConnectionClosed as e:
             raise ConnectionError(f"connection to the server closed: {e}") from None
@@ -496,6 +646,7 @@ class AsyncClient:
         if "error" in reply:
             self._request_frames.pop(rid, None)
             raise from_wire(reply["error"])
+        self._keep(method, params, reply["result"])
         return rid, reply["result"]
 
     async def call(self, method: str, params: dict | None = None, timeout: float | None = None) -> Any:
@@ -506,7 +657,9 @@ class AsyncClient:
         """Send a notification (no id): the server handles it and never answers."""
         if self.validate:
             await self._validate(method, params)
-        await self._ws.send(dumps(request_message(None, method, params)))
+        if not self._connected.is_set():
+            return   # reconnecting: an ack or the like for the old connection means nothing to the new one
+        await self._ws.send(dumps(request_message(None, method, self._to_now(params))))
 
     async def _validate(self, method: str, params: dict) -> None:
         if self._params_schemas is None and method != "server.hello":

@@ -28,14 +28,14 @@ class Client:
     """A blocking connection; the methods mirror :class:`AsyncClient` one for one."""
 
     def __init__(self, url: str, token: str | None = None, *, validate: bool | None = None,
-                 timeout: float = 120.0) -> None:
+                 timeout: float = 120.0, reconnect: bool = False) -> None:
         self.timeout = timeout
         self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self._loop.run_forever, name="volserve-client", daemon=True)
         self._thread.start()
         try:
             self._client: AsyncClient = self._run(AsyncClient._open(
-                url, token, {"validate": validate, "timeout": timeout, "open_timeout": 10.0}))
+                url, token, {"validate": validate, "timeout": timeout, "open_timeout": 10.0, "reconnect": reconnect}))
         except BaseException:
             self._stop_loop()
             raise

@@ -82,6 +82,9 @@ SHUTDOWN_NOTICE_S = 1.0
 #: Longest URL path a static request may have. The page's longest path is under 40
 #: characters; 2048 is what browsers and proxies commonly allow. Longer gets 414.
 MAX_STATIC_PATH = 2048
+#: Seconds a client refused for max_connections is told to wait (Retry-After): about how long a
+#: viewer session's slot takes to free up is unknowable, so a short, jittered retry is the norm.
+RETRY_AFTER_S = 5
 #: Threads serving static files (the page is ~30 small files; a browser opens 6 connections).
 STATIC_THREADS = 4
 #: Host names that are this machine whatever the DNS says (RFC 6761 ``localhost``).
@@ -349,9 +352,11 @@ class Gateway:
                                  b"this page's origin may not use this server; its operator can allow it with "
                                  b"volserve serve --allow-origin ORIGIN\n", "text/plain; charset=utf-8")
             if len(self.sessions) >= self.limits.max_connections:
+                # Retry-After: when to try again (RFC 9110 10.2.3); the page and the Python client honour it.
                 return _response(http.HTTPStatus.SERVICE_UNAVAILABLE,
-                                 f"server full: {self.limits.max_connections} connections\n".encode(),
-                                 "text/plain; charset=utf-8")
+                                 f"server full: {self.limits.max_connections} connections; retry in "
+                                 f"{RETRY_AFTER_S} s\n".encode(), "text/plain; charset=utf-8",
+                                 {"Retry-After": str(RETRY_AFTER_S)})
             return None  # go on with the websocket handshake
         if path == "/healthz":
             return self._health(self._authorized(request, parse_qs(parts.query)))

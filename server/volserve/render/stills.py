@@ -41,10 +41,12 @@ MAX_JOB_BYTES = 768 << 20
 FIRST_BAND_FRACTION = 1 / 32
 #: A band grows at most this much over the previous one (per-row cost varies across the image).
 MAX_GROWTH = 4.0
-#: Bands are at least this many rows and end on GL rows that are multiples of it (llvmpipe bins
-#: in 64-pixel tiles and shades 4-row stamps; measured on aneurism 1024x821: 3-row bands cost 1.55x
-#: the one-shot frame, 32-row bands within the run-to-run noise of it, ~20 % on this shared CPU).
-BAND_ALIGN = 32
+#: Bands are at least this many rows and end on GL rows that are multiples of it (llvmpipe shades
+#: 4-row stamps). Measured on aneurism 1024x821 (6 runs, GL-aligned bands, median ratio to the
+#: one-shot frame on this shared 2-core CPU): 4 rows 0.90, 8 rows 0.92, 16 rows 0.82, 32 rows 1.12,
+#: 64 rows 1.20 - no cost of thin bands above the run-to-run noise (~30 %), so bands stay thin
+#: enough that a part ends near its budget.
+BAND_ALIGN = 8
 
 
 @dataclass
@@ -84,8 +86,9 @@ class StillJob:
         elif self.row_s is not None and self.row_s > 0:
             rows = budget_s / self.row_s
             rows = min(rows, max(1, self.last_rows) * MAX_GROWTH)
-            if rows < 1 and self.last_rows <= 2:
-                rows = 3 - self.last_rows   # one row overruns the budget: alternate 1 and 2 rows for the fit
+            if rows < BAND_ALIGN and self.last_rows <= 2 * BAND_ALIGN:
+                # the thinnest band overruns the budget: alternate one and two of them for the fit
+                rows = 3 * BAND_ALIGN - self.last_rows
         elif s_per_sample:
             rows = budget_s / max(s_per_sample * samples_per_row, 1e-9)
         else:
