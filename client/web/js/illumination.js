@@ -11,15 +11,15 @@ const el = (tag, props = {}, ...children) => {
   return node;
 };
 
-//: Sliders: [path in render.illumination, label, min, max, step]. A row shows while the model in
+//: Sliders: [path in render.illumination, label, min, max, step, title]. A row shows while the model in
 //: use reads its first field (server.hello capabilities.illumination[model].uses).
 const SLIDERS = [
-  [['ao', 'radius'], 'AO radius (voxels)', 0.5, 32, 0.5],
-  [['ao', 'shells'], 'AO shells', 1, 16, 1],
-  [['soft_shadows', 'samples_per_unit'], 'Cone cuboids / unit', 2, 200, 1],
-  [['soft_shadows', 'growth'], 'Cone growth', 0, 0.5, 0.01],
-  [['shadow_rays', 'samples_per_unit'], 'Shadow-ray samples / unit', 10, 1000, 10],
-  [['cache_scale'], 'Light-cache cells / voxel', 0.05, 1, 0.05],
+  [['ao', 'radius'], 'AO radius', 0.5, 32, 0.5, 'Ambient-occlusion neighbourhood radius, voxels'],
+  [['ao', 'shells'], 'AO shells', 1, 16, 1, 'Cube shells of the summed-area table (thesis Fig. 4.4)'],
+  [['soft_shadows', 'samples_per_unit'], 'Cone cuboids', 2, 200, 1, 'Soft-shadow cuboids per unit length (the volume\'s longest edge), before growth'],
+  [['soft_shadows', 'growth'], 'Cone growth', 0, 0.5, 0.01, 'Each next cuboid is 1 + growth times longer'],
+  [['shadow_rays', 'samples_per_unit'], 'Ray samples', 10, 1000, 10, 'Shadow-ray samples per unit length (the volume\'s longest edge)'],
+  [['cache_scale'], 'Cache scale', 0.05, 1, 0.05, 'Light-cache cells per voxel (resolution of the SAT and the caches)'],
 ];
 
 const get = (obj, path) => path.reduce((o, k) => (o && typeof o === 'object' ? o[k] : undefined), obj);
@@ -39,11 +39,11 @@ export class IlluminationPanel {
     this.checks = el('div', { className: 'row checks' },
       el('label', {}, this.ao, ' ambient occlusion'), el('label', {}, this.bleeding, ' colour bleeding'));
     this.info = {};
-    this.sliders = SLIDERS.map(([path, label, min, max, step]) => {
+    this.sliders = SLIDERS.map(([path, label, min, max, step, title]) => {
       const id = `illum-${path.join('-').replace(/_/g, '-')}`;
       const input = el('input', { type: 'range', id, min, max, step });
       const out = el('output', { htmlFor: id });
-      const row = el('div', { className: 'row slider' }, el('label', { htmlFor: id, textContent: label }), input, out);
+      const row = el('div', { className: 'row slider', title }, el('label', { htmlFor: id, textContent: label }), input, out);
       const send = (interacting) => {
         out.value = fmt(Number(input.value));
         this._send({ illumination: nest(path, Number(input.value)) }, interacting);
