@@ -39,6 +39,7 @@ vec3 gradient_at(vec3 tc) {
 // color: classified colour at world point p with gradient g (any positive scale), seen along
 // view_dir. Splatting passes the gradient it reconstructed (splat_composite.frag).
 vec3 shade_gradient(vec3 color, vec3 p, vec3 g, vec3 view_dir) {
+    load_light_terms(p);   // the light cache: one lookup for AO and up to three shadows (light.glsl)
     float len = length(g);
 #ifdef LIGHT_MEDIUM
     if (len < 1e-8) return medium_light(color, p);  // extinction model: the medium scatters isotropically

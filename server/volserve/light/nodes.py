@@ -6,11 +6,12 @@
             └─ ExtinctionVolume(rgb) ── ExtinctionSAT(rgb) ─┘   (bleeding only)
                                         ExtinctionSAT(tau) ──── ShadowCache(cone) per light
     VolumeTexture + TfLut ───────────────────────────────────── ShadowCache(ray) per light
+    AO and shadow caches, four at a time ────────────────────── LightCache (RGBA: one lookup)
 
 Keys hold versions (``tf``, ``volume``), the cache grid and the parameters that define each
 resource, so Algorithm 4's invalidation falls out of the keys: orbiting changes none of them
 (volume-fixed lights); moving a light changes only its :class:`LightGeometry`, i.e. only its
-shadow cache; a TF edit changes ``tf`` in every one of them; the AO radius is a key of the AO
+shadow cache (and the copy of it in its pack); a TF edit changes ``tf`` in every one of them; the AO radius is a key of the AO
 cache alone. A camera-fixed light's geometry moves with the camera, and so its cache rebuilds
 on orbit, as Algorithm 4 says it must.
 """
@@ -182,4 +183,31 @@ class ShadowCache(Node):
                         self.samples_per_unit)
 
 
-__all__ = ["AmbientCache", "ExtinctionSAT", "ExtinctionVolume", "LightProgram", "ShadowCache"]
+@dataclass(frozen=True)
+class LightCache(Node):
+    """Up to four terms (AO, shadows) packed into one RGBA texture: the renderers' one lookup per sample.
+
+    Its key is its terms' keys, so a term that rebuilds rebuilds its pack too — a copy of one
+    value per cache point, cheap beside any term's own build.
+    """
+
+    terms: tuple[Node, ...]
+    kind: ClassVar[str] = "light_cache"
+
+    def inputs(self) -> tuple[Node, ...]:
+        return self.terms + (LightProgram("light_pack.comp", (("N_TERMS", len(self.terms)),)),)
+
+    def build(self, ctx: BuildContext, *inputs: Any) -> Any:
+        from .gpu import cache_texture, dispatch
+        *terms, program = inputs
+        points = tuple(terms[0].size)
+        out = cache_texture(ctx.gl, points, 4)
+        for unit, tex in enumerate(terms):
+            tex.use(location=unit)
+            program[f"u_term{unit}"].value = unit
+        program["u_points"].value = points
+        dispatch(ctx.gl, program, out, points)
+        return out
+
+
+__all__ = ["AmbientCache", "ExtinctionSAT", "ExtinctionVolume", "LightCache", "LightProgram", "ShadowCache"]

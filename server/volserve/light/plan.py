@@ -10,6 +10,11 @@ renderer). What a scene gets:
 * ``extinction``: a cone cache per light with ``shadows``, the AO (+ bleeding) cache if
   ``ao.enabled``, and isotropic lighting of gradient-free media (LIGHT_MEDIUM);
 * ``output`` shadow / ao: only the one term's cache, as the sample colour (no shading code).
+
+The AO and shadow terms are packed four to an RGBA texture (``LightCache``): AO and three shadowed
+lights cost the ray caster one lookup per sample, eight lights and AO three (thesis 4.4 packs
+them all into one light cache texture; a pack per four terms keeps each light's own cache, so
+moving one light rebuilds its cache and one copy, not the others).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import numpy as np
 from ..render.lighting import world_lights
 from ..render.scene import MAX_SHADOWED_LIGHTS
 from .geometry import cache_grid, light_geometry
-from .nodes import AmbientCache, ShadowCache
+from .nodes import AmbientCache, LightCache, ShadowCache
 
 if TYPE_CHECKING:
     from ..render.options import RenderOptions
@@ -29,8 +34,8 @@ if TYPE_CHECKING:
     from ..render.renderers.common import Feature
     from ..render.scene import Scene
 
-#: MAX_SHADOWED_LIGHTS (the scene model refuses more): each binds its own cache texture, 13 of the
-#: 16 units every GL 4.3 fragment stage has with volume, LUT, empty-space map, gradients and AO.
+#: MAX_SHADOWED_LIGHTS (the scene model refuses more): with AO nine terms, three packs, so a pass
+#: binds at most 8 textures (volume, LUT, empty-space map, gradients, bleeding AO, three packs).
 
 
 def illumination(scene: "Scene", volume: "VolumeMeta", opts: "RenderOptions", f: "Feature") -> None:
@@ -59,44 +64,43 @@ def illumination(scene: "Scene", volume: "VolumeMeta", opts: "RenderOptions", f:
     def ambient(bleeding: bool) -> AmbientCache:
         return AmbientCache(tf, vol, cells, ill.ao.shells, ill.ao.radius, bleeding)
 
-    cached = False
+    packed: list = []              # terms in the packs: index k is g_terms[k] in light.glsl
+    cache_grid_used = False
     if output == "shadow":
         f.defines["LIGHT_OUTPUT"] = 1
         if shadowing and lights and lights[0].shadows:
-            f.resources["u_shadow0"] = shadow(lights[0])
-            f.defines["N_SHADOWS"] = 1
-            cached = True
+            packed.append(shadow(lights[0]))
     elif output == "ao":
         f.defines["LIGHT_OUTPUT"] = 2
         if model == "extinction" and ill.ao.enabled:
-            f.resources["u_ao"] = ambient(False)
-            f.defines["LIGHT_AO"] = True
-            cached = True
+            packed.append(ambient(False))
+            f.defines["LIGHT_AO_SLOT"] = 0
     else:
+        if model == "extinction" and ill.ao.enabled:
+            if ill.bleeding:       # its own RGBA cache: the depth and three absorbed channels
+                f.resources["u_ao"] = ambient(True)
+                f.defines["LIGHT_BLEEDING"] = True
+                cache_grid_used = True
+            else:
+                f.defines["LIGHT_AO_SLOT"] = len(packed)
+                packed.append(ambient(False))
         slot_of = []
-        n = 0
         for light in lights:
-            if shadowing and light.shadows and n < MAX_SHADOWED_LIGHTS:
-                f.resources[f"u_shadow{n}"] = shadow(light)
-                slot_of.append(n)
-                n += 1
+            if shadowing and light.shadows and len(slot_of) - slot_of.count(-1) < MAX_SHADOWED_LIGHTS:
+                slot_of.append(len(packed))
+                packed.append(shadow(light))
             else:
                 slot_of.append(-1)
-        if n:
-            f.defines["N_SHADOWS"] = n
-            cached = True
-        if n or any(lt.kind in ("spot", "area") for lt in lights):
+        if any(s >= 0 for s in slot_of) or any(lt.kind in ("spot", "area") for lt in lights):
             f.defines["LIGHT_FACTOR"] = True
             f.uniforms.update(light_factors(lights, rt, slot_of))
         if model == "extinction":
             f.defines["LIGHT_MEDIUM"] = True
-            if ill.ao.enabled:
-                f.resources["u_ao"] = ambient(ill.bleeding)
-                f.defines["LIGHT_AO"] = True
-                if ill.bleeding:
-                    f.defines["LIGHT_BLEEDING"] = True
-                cached = True
-    if cached:
+    if packed:
+        for k in range(0, len(packed), 4):
+            f.resources[f"u_light{k // 4}"] = LightCache(tuple(packed[k:k + 4]))
+        f.defines["N_PACKS"] = (len(packed) + 3) // 4
+    if packed or cache_grid_used:
         scale, offset = grid.texture_mapping()
         f.uniforms.update({"u_cache_scale": scale, "u_cache_offset": offset})
 

@@ -34,7 +34,7 @@ _TYPE_KEYS = {"directional": {"direction"}, "point": {"position"},
               "area": {"position", "edge_u", "edge_v"}}
 #: Widest soft-shadow cone (half aperture, degrees): wider cones blur shadows into ambient occlusion.
 MAX_CONE_ANGLE = 45.0
-#: Lights that may cast shadows at once: each binds a shadow cache texture (light/plan.py).
+#: Lights that may cast shadows at once: each has its own shadow cache, packed four to a texture (light/plan.py).
 MAX_SHADOWED_LIGHTS = 8
 
 
