@@ -243,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--shading", action="store_true", help="bench splat: shaded samples")
     b.add_argument("--parts", default=None, help="bench light: comma-separated sat,terms,frames (default all); "
                    "bench search: rate,searches,accuracy,phantoms")
+    b.add_argument("--sat-sizes", default=None, help="bench light: SAT grid edges (default 64,128,192,256,512)")
     b.add_argument("--points", type=int, default=400, help="bench light: cache points compared with the dense reference")
     b.add_argument("--frame-size", type=int, default=256, help="bench light: frame edge in pixels")
     b.add_argument("--scenario", default=None, help="bench serve: comma-separated orbit,drag,fair (default all)")

@@ -63,7 +63,8 @@ def _median_ms(fn, repeat: int, finish=None) -> float:
 def bench_sat(args, gl) -> None:
     from ..light import sat as S
     rng = np.random.default_rng(8)
-    for n in SAT_SIZES:
+    sizes = [int(x) for x in str(getattr(args, "sat_sizes", None) or ",".join(map(str, SAT_SIZES))).split(",")]
+    for n in sizes:
         v = rng.random((n, n, n), dtype=np.float32)
         v **= 3
         v *= np.float32(S.TAU_MAX)
