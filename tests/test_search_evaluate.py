@@ -40,9 +40,13 @@ def neghip_evaluator(datasets_dir):
     return CandidateEvaluator(open_volume(datasets_dir / "neghip.nrrd"), space("gaussian"), size=64)
 
 
+#: A wide Gaussian over neghip's upper values (a top result of a Table 3.1 search there), in the unit cube.
+GOOD = [1.0, 0.49, 0.85, 0.5]
+
+
 def test_scores_are_deterministic_and_rank_candidates(neghip_evaluator):
     ev = neghip_evaluator
-    pts = np.array([[0.3, 0.05, 0.8, 0.1], [0.3, 0.05, 0.8, 0.1], [0.5, 0.02, 0.9, 0.0], [0.99, 0.0, 0.0, 0.0]])
+    pts = np.array([GOOD, GOOD, [0.5, 0.02, 0.9, 0.0], [0.99, 0.0, 0.0, 0.0]])
     s = ev(pts)
     assert s[0] == s[1]                                         # jitter off: the same TF, the same score
     assert np.all(np.isfinite(s)) and np.all(s >= 0) and s[0] > 3
@@ -51,24 +55,47 @@ def test_scores_are_deterministic_and_rank_candidates(neghip_evaluator):
     assert thumb.shape == (32, 32) and thumb.dtype == np.uint8 and thumb.max() > 0
 
 
+def test_the_data_footprint_decides_what_is_empty(neghip_evaluator):
+    """Fog over the background (a TF on neghip's empty value 0) fills the box and earns (almost) nothing."""
+    ev = neghip_evaluator
+    foot = ev.footprint
+    assert foot.shape == (6, 64, 64) and 0.05 < foot.mean() < 0.5
+    best = float(ev(np.array([GOOD]))[0])
+    for fog in ([0.0, 0.0, 1.0, 0.0], [0.0, 0.3, 1.0, 0.0]):
+        views = ev.images(np.array(fog))
+        assert (views[..., 3] > 0.5).mean() > 1.5 * foot.mean()   # visible far beyond the data ...
+        assert float(ev(np.array([fog]))[0]) < 0.25 * best        # ... and rated far below structure
+
+
+def test_offsets_are_hazes_across_the_volume(neghip_evaluator):
+    """b at the top of its axis accumulates to 1/3 across the volume's diagonal (space.py, for_depth)."""
+    from volserve.search.evaluate import volume_depth
+    from volserve.search.space import haze_step
+    ev = neghip_evaluator
+    depth = volume_depth(ev.volume)
+    b = ev.space.axes[3]
+    assert b.name == "b" and b.hi == pytest.approx(haze_step(1 / 3, depth)) and b.span == pytest.approx(1 / 3)
+    assert 1 - (1 - b.hi) ** depth == pytest.approx(1 / 3)
+    assert ev.space.basis_json(np.array([0.5, 0.5, 1.0, 1.0]))["b"] == pytest.approx(b.hi)
+
+
 def test_lut_aware_step_lets_gradient_ascent_move(neghip_evaluator):
     ev = neghip_evaluator
-    u = np.array([0.3, 0.05, 0.8, 0.1])
+    u = np.array([0.5, 0.3, 0.5, 0.5])
     h = ev.space.gradient_step()
     # One 8-bit TF entry: the probes see real differences ...
     big = ev(probes(u, h))
-    # ... a step of 1/256 of that (1/16 of one of the renderer's 4096 LUT entries) sees only the flicker of a
-    # few pixels crossing an 8-bit gray level: differences far below gradient ascent's ε.
+    # ... a step of 1/256 of that sees only the flicker of a few pixels crossing an 8-bit gray level.
     tiny = ev(probes(u, h / 256))
     spread = lambda v: np.abs(v[0::2] - v[1::2]).max()        # noqa: E731
-    assert spread(big) > 0.02 and spread(tiny) < 0.005
+    assert spread(big) > 0.01 and spread(tiny) < 0.25 * spread(big)
     ga = GradientAscent(x=u.copy(), fx=float(ev(u[None])[0]), h=h)
     rng = np.random.default_rng(0)
-    for _ in range(3):
+    for _ in range(8):
         if ga.done:
             break
         ga.observe(ev(ga.propose(rng)), rng)
-    assert np.linalg.norm(ga.x - u) > 0.01 and ga.fx > float(ev(u[None])[0]) + 0.05
+    assert np.linalg.norm(ga.x - u) > 0.01 and ga.fx > float(ev(u[None])[0]) + 0.5
 
 
 def test_spearman():

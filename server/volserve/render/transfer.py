@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -197,8 +198,28 @@ def table_for(tf: TransferFunction, value_range: tuple[float, float], dtype: str
 
 
 def table_layout(tf: TransferFunction, value_range: tuple[float, float], dtype: str) -> TableLayout:
-    """The refined table's layout; memoised on the TF's content (planners ask every frame)."""
-    return _layout(json.dumps(tf.to_json(), sort_keys=True), tuple(map(float, value_range)), dtype)
+    """The refined table's layout; memoised on the TF's content (planners ask every frame).
+
+    A TF object asked again (the TF search plans six views of one scene) is answered from a memo keyed
+    by the object itself — TFs are frozen, so its content cannot have changed — which saves encoding a
+    256-point TF to JSON per view.
+    """
+    vr = tuple(map(float, value_range))
+    hit = _BY_OBJECT.get(id(tf))
+    if hit is not None and hit[0]() is tf and hit[1] == (vr, dtype):
+        return hit[2]
+    layout = _layout(json.dumps(tf.to_json(), sort_keys=True), vr, dtype)
+    if len(_BY_OBJECT) >= 256:
+        for k in [k for k, v in _BY_OBJECT.items() if v[0]() is None]:
+            del _BY_OBJECT[k]
+        if len(_BY_OBJECT) >= 256:
+            _BY_OBJECT.clear()
+    _BY_OBJECT[id(tf)] = (weakref.ref(tf), (vr, dtype), layout)
+    return layout
+
+
+#: id(tf) -> (weak reference to it, (value range, dtype), layout): see table_layout.
+_BY_OBJECT: dict[int, tuple] = {}
 
 
 @lru_cache(maxsize=64)

@@ -17,6 +17,24 @@ neghip, whose smooth blobs get their structure only from the lighting. Jitter is
 jitter is deterministic but adds pixel noise that the entropy rewards and
 the noise term penalises, neither of which is a property of the TF.
 
+**Empty space is the dataset's.** The metric leaves empty pixels out of the
+entropy and counts non-empty ones for the coverage (Eqs. 3.5, 3.16). A pixel is
+empty here when it is transparent *or* its ray meets no voxel above the
+dataset's background — values in the lowest :data:`BACKGROUND_FRACTION` (4 %)
+of the value range: the air of a scan, the zero of a simulation (73 % of
+neghip's voxels are below 10 of 255; the phantoms' background is 0 plus
+noise). That *data footprint* is rendered once per evaluator (a TF opaque
+above the background, :attr:`CandidateEvaluator.footprint`). Why: a TF whose
+tails reach the background value fills the volume's box with fog, and with
+only transparency deciding what is empty, the box's silhouette differing from
+view to view rated ~6.7 bits — above any structure — so that every one of a
+Gaussian search's top 20 on neghip and on the phantoms was such a box (thesis
+3.3 observes the opposite). Measured with ``volserve bench search --parts
+phantoms``: 0 of 8 phantom materials isolated by a top-20 result with
+transparency alone, all of them with the data footprint (docs/BENCHMARKS.md).
+Haze over the background is still rendered (and shown in a result); it just
+earns nothing.
+
 Only :func:`render_views` touches the render core (``Renderer().render`` and
 ``Scene.from_json``): the render core is being refactored, and a rename must
 be absorbed in that one function.
@@ -41,6 +59,8 @@ from .space import TF_ENTRIES, ParameterSpace, space as space_of
 DEFAULT_VIEWS = 6
 #: Search resolution (square images); the issue's target budget is met at 64² on 2 cores.
 DEFAULT_SIZE = 64
+#: Data values in this lowest fraction of the value range are the dataset's background (see above).
+BACKGROUND_FRACTION = 0.04
 
 
 @dataclass
@@ -94,6 +114,23 @@ def render_candidates(core: RenderCore, volume: Volume, tfs: list[dict], cameras
     return split_views(frame, len(cameras), size, rows=len(scenes))
 
 
+def search_step(volume: Volume, size: int) -> float:
+    """Ray step (voxels) for ``size``² views: a third of a pixel's width in voxels, between 1 and 4.
+
+    The views fit the volume's bounding sphere, so a pixel spans about diagonal/size voxels: 64² views of a
+    256³ volume have pixels 7 voxels wide, and a 1-voxel step resolves depth 7 times finer than the image
+    resolves width. Measured on aneurism (64², 16 random Gaussian candidates): step 2 takes 2.1x less CPU
+    than step 1 at a rank correlation of 0.98 of the ratings; ``volserve bench search`` (accuracy) compares
+    the fast settings with a 256², step 0.5 reference.
+    """
+    return float(min(4.0, max(1.0, round(volume_depth(volume) / size / 3.0 * 2) / 2)))
+
+
+def volume_depth(volume: Volume) -> float:
+    """The volume's diagonal in reference steps (its smallest voxel spacing): the longest ray through it."""
+    return float(np.linalg.norm(np.asarray(volume.extent, dtype=np.float64)) / min(volume.spacing)) + 1.0
+
+
 def sphere_directions(n: int) -> np.ndarray:
     """``n`` unit vectors spread on a sphere (Fibonacci spiral about +y), shape (n, 3)."""
     k = np.arange(n, dtype=np.float64)
@@ -134,7 +171,8 @@ class CandidateEvaluator:
     views: int = DEFAULT_VIEWS
     size: int = DEFAULT_SIZE
     shading: bool = False
-    step: float | None = None
+    #: ray step in voxels; "auto": :func:`search_step` (matched to the views' pixel size); None: the default
+    step: float | str | None = "auto"
     #: None: :meth:`VdeParams.for_resolution` of ``size`` (the literal Table 3.1 noise term rates every
     #: render 0 at search resolution; see there).
     metric: VdeParams | None = None
@@ -148,14 +186,18 @@ class CandidateEvaluator:
     def __post_init__(self) -> None:
         lo, hi = self.volume.value_range
         self.domain = (lo, hi) if hi > lo else (lo - 0.5, hi + 0.5)
+        # Offsets are hazes across the volume (space.py): scaled to its diagonal in reference steps.
+        self.space = self.space.for_depth(volume_depth(self.volume))
         self.cameras = view_cameras(self.volume, self.views)
         if self.metric is None:
             self.metric = VdeParams.for_resolution(self.size)
 
     def render_options(self) -> dict:
         opts: dict[str, Any] = {"shading": self.shading, "jitter": False}
-        if self.step is not None:
-            opts["step"] = self.step
+        if self.step == "auto":
+            opts["step"] = search_step(self.volume, self.size)
+        elif self.step is not None:
+            opts["step"] = float(self.step)
         return opts
 
     def images(self, u: np.ndarray, size: int | None = None) -> np.ndarray:
@@ -168,14 +210,30 @@ class CandidateEvaluator:
         pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
         scores = np.empty(len(pts))
         step = max(1, self.batch) if self.one_pass else 1
+        foot = self.footprint
         for i in range(0, len(pts), step):
             tfs = [opacity_tf_json(self.space, u, self.domain) for u in pts[i:i + step]]
             views = render_candidates(self.core, self.volume, tfs, self.cameras, self.size, self.render_options(),
                                       self.one_pass)
             gray, ne = gray8(views)
+            ne &= foot[None]
             scores[i:i + step] = vde_scores(gray, ne, self.metric).m
         self.evaluations += len(pts)
         return scores
+
+    @property
+    def footprint(self) -> np.ndarray:
+        """(V, size, size) bool: the pixels whose ray meets a voxel above the background (module docstring)."""
+        if getattr(self, "_footprint", None) is None:
+            lo, hi = self.domain
+            t = lo + BACKGROUND_FRACTION * (hi - lo)
+            edge = t + 1e-6 * (hi - lo)
+            tf = {"points": [{"x": lo, "rgba": [1, 1, 1, 0]}, {"x": t, "rgba": [1, 1, 1, 0]},
+                             {"x": edge, "rgba": [1, 1, 1, 1]}, {"x": hi, "rgba": [1, 1, 1, 1]}], "domain": [lo, hi]}
+            views = render_views(self.core, self.volume, tf, self.cameras, self.size, self.render_options(),
+                                 self.one_pass)
+            self._footprint = views[..., 3] >= 0.5
+        return self._footprint
 
     def thumbnail(self, u: np.ndarray, size: int = 64) -> np.ndarray:
         """8-bit gray thumbnail of the first view (for the grouping of Eqs. 3.30–3.31)."""

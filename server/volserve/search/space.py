@@ -38,6 +38,27 @@ entry changes no rendered gray level and yields a zero (or noise) gradient.
 search renders (:mod:`.evaluate` samples candidates at 256 entries) — and
 converts that to unit-cube units per axis (1/255 over an axis spanning half
 the range is 2/255 in the cube).
+
+**Offsets are hazes.** The Gaussian's b and the ramp's c raise the TF's base
+line: every voxel, the volume's empty space included, gets that opacity. Read
+as opacity per reference step (one voxel), as the renderer defines a TF's
+opacity, anything above a few thousandths fills the volume's box with an
+opaque fog (b = 0.01 over the 110-voxel diagonal of a 64³ volume is 67 %
+opaque; 1/3 is a solid block). The VDE metric then prefers the fog: a bright
+polygon whose silhouette differs between views rates about 6.7 bits, smooth (no
+noise penalty) and covering (M_C = 1), above the structure it hides — measured
+on neghip and on the phantoms, where every one of the top 20 results of a
+Table 3.1 search was such a box (0 of 8 materials isolated). The thesis
+observed the opposite ("raising the base line through parameter b seldom
+produces images with high ratings", Section 3.3), so its offset cannot have
+meant that. Here an offset axis is the **opacity of the haze across the
+volume**: a level h ∈ [0, 1/3] means the opacity per reference step
+1 − (1 − h)^(1/D), D the volume's diagonal in reference steps, so a ray through
+the whole volume accumulates at most h and the structure stays visible
+through it (:meth:`ParameterSpace.for_depth`; the evaluator applies it). The
+basis JSON keeps the renderer's units (opacity per step), so a result TF is
+exactly what was rated; the central-difference step of such an axis is one
+8-bit level of the haze (``Axis.span``).
 """
 
 from __future__ import annotations
@@ -61,6 +82,9 @@ class Axis:
     lo: float
     hi: float
     cells: int
+    #: the axis's range in the units whose 8-bit step is one gradient step (None: hi - lo; a haze axis:
+    #: its haze levels, see the module docstring)
+    span: float | None = None
 
     def value(self, u: np.ndarray) -> np.ndarray:
         return self.lo + np.asarray(u, dtype=np.float64) * (self.hi - self.lo)
@@ -77,6 +101,10 @@ class ParameterSpace:
     axes: tuple[Axis, ...]
     _build: Callable[[np.ndarray], dict[str, Any]]
     _read: Callable[[dict[str, Any]], list[float]]
+    #: names of the offset axes, read as hazes across the volume (module docstring)
+    haze_axes: tuple[str, ...] = ()
+    #: the depth (reference steps) the haze axes are scaled to; None: not yet (per-step offsets)
+    depth: float | None = None
 
     @property
     def dim(self) -> int:
@@ -132,7 +160,19 @@ class ParameterSpace:
 
     def gradient_step(self, entries: float = 1.0) -> np.ndarray:
         """Central-difference half-step per axis in unit-cube units: ``entries`` 8-bit TF entries (see above)."""
-        return np.array([entries * _Q / (a.hi - a.lo) for a in self.axes])
+        return np.array([entries * _Q / (a.span if a.span is not None else a.hi - a.lo) for a in self.axes])
+
+    def for_depth(self, steps: float) -> ParameterSpace:
+        """This space with its haze axes mapped to per-step opacities over ``steps`` reference steps.
+
+        Axis h ∈ [lo, hi] (haze levels) becomes [haze_step(lo), haze_step(hi)] with ``span`` hi - lo.
+        """
+        from dataclasses import replace
+        if self.depth is not None or not self.haze_axes:
+            return self
+        axes = tuple(replace(a, lo=haze_step(a.lo, steps), hi=haze_step(a.hi, steps), span=a.hi - a.lo)
+                     if a.name in self.haze_axes else a for a in self.axes)
+        return replace(self, axes=axes, depth=float(steps))
 
     def distance(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Euclidean distance of parameter vectors (Eq. 3.29's ‖x − x′‖ in the basis's parameter space)."""
@@ -140,6 +180,11 @@ class ParameterSpace:
 
 
 # -- the four bases -------------------------------------------------------------------------------------------
+
+def haze_step(level: float, steps: float) -> float:
+    """Opacity per reference step that accumulates to ``level`` over ``steps`` steps: 1 − (1 − level)^(1/steps)."""
+    return float(1.0 - (1.0 - min(float(level), 1.0 - 1e-12)) ** (1.0 / max(float(steps), 1.0)))
+
 
 def _gauss(mu: float, sigma: float, a: float, b: float = 0.0) -> dict[str, float]:
     return {"mu": float(mu), "sigma": float(sigma), "a": float(a), "b": float(b)}
@@ -160,6 +205,7 @@ GAUSSIAN = ParameterSpace(
     (Axis("mu", 0.0, 1.0, 6), Axis("sigma", _Q, 1.0, 6), Axis("a", 0.5, 1.0, 3), Axis("b", 0.0, 1 / 3, 2)),
     lambda p: {"kind": "gaussian", **_gauss(*p)},
     lambda j: [j["mu"], j["sigma"], j.get("a", 1.0), j.get("b", 0.0)],
+    haze_axes=("b",),
 )
 
 RAMP = ParameterSpace(
@@ -167,6 +213,7 @@ RAMP = ParameterSpace(
     (Axis("a", 0.0, 1.0, 6), Axis("length", _Q, 0.5, 3), Axis("c", 0.0, 1 / 3, 2), Axis("end", 0.0, 1.0, 6)),
     lambda p: {"kind": "ramp", **_ramp(*p)},
     _ramp_read,
+    haze_axes=("c",),
 )
 
 DOUBLE_GAUSSIAN = ParameterSpace(
