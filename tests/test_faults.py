@@ -276,3 +276,26 @@ def test_the_python_client_reconnects_and_restores_its_scenes(tmp_path, monkeypa
     assert np.allclose(before, after) and np.allclose(after, colour, atol=1e-6)   # the restored scene's colour
     assert got.scene["camera"]["fov"] == 25.0 and got.scene["render"]["background"] == colour
     assert tuple(info.dims) == (8, 8, 8)
+
+
+# -- the seeded fuzzer, on a small budget (volserve bench fuzz --messages 100000 for the long run) ---------
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_seeded_fuzz_finds_no_internal_error_crash_or_silence(seed):
+    from volserve.bench.fuzz import TOKEN as FUZZ_TOKEN, Mutator, fuzz, load_vectors, start_server, stop_server, \
+        tree_rss_mib
+    # the same seed gives the same messages
+    a, b = Mutator(seed, load_vectors()), Mutator(seed, load_vectors())
+    state = {"volume": "v-1", "scene": "s-1", "subscription": "f-1", "upload": "u-1"}
+    assert [a.message(state) for _ in range(50)] == [b.message(state) for _ in range(50)]
+    proc, url, log = start_server("fake_engine:FakeEngine")
+    try:
+        rep = asyncio.run(fuzz(url, 600, seed, FUZZ_TOKEN, rss=lambda: tree_rss_mib(proc.pid), per_connection=200))
+        alive = proc.poll() is None
+    finally:
+        stop_server(proc)
+    out = rep.to_json(0, seed, "fake")
+    assert alive and out["internal_errors"] == 0 and out["crashes"] == 0, out
+    assert out["unanswered"] == 0 and not out["unexpected_closes"], out
+    assert sum(rep.codes.values()) >= 500 and {-32600, -32602, -32700} <= set(rep.codes), rep.codes
+    assert "Traceback" not in open(log).read()

@@ -464,3 +464,19 @@ def test_stream_frames_carry_the_lod_and_slow_frames_coarsen_the_next():
     sent = run(go, target_s=0.05)
     rungs = [h["lod"]["rung"] for h in sent if h["quality"] == "interactive"]
     assert rungs[0] >= BASE_RUNG and rungs[-1] > rungs[0], rungs
+
+
+def test_stills_of_a_connection_whose_outbox_is_full_wait_for_it_to_drain():
+    async def go(rig: Rig):
+        room = asyncio.Event()
+        room.set()
+        lane = StillLane("a", rig.scheduler, writable=room.is_set, wait_writable=room.wait)
+        rig.scheduler.add_lane(lane)
+        room.clear()                                  # the client stopped reading
+        fut = lane.submit({"sub": "a"})
+        await settle()
+        assert not rig.render.waiting                 # no worker time for frames nobody reads
+        room.set()                                    # it reads again
+        await serve(rig, 3, done_after=1)
+        return fut
+    assert run(go).done()

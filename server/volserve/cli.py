@@ -173,6 +173,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "search":
         from .bench.search import main as bench_search
         return bench_search(args)
+    if args.what in ("soak", "fuzz", "faults"):   # the robustness suite (issue 12)
+        import importlib
+        return importlib.import_module(f".bench.{args.what}", __package__).main(args)
     from .bench.serve import main as bench_serve
     return bench_serve(args)
 
@@ -219,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(fn=cmd_render)
 
     b = sub.add_parser("bench", help="benchmarks: speed against error")
-    b.add_argument("what", choices=["render", "shading", "serve", "light", "splat", "search"])
+    b.add_argument("what", choices=["render", "shading", "serve", "light", "splat", "search", "soak", "fuzz", "faults"])
     b.add_argument("--json", action="store_true", help="JSON Lines output")
     b.add_argument("--dataset", action="append", help="path or synthetic:KIND[:SIZE] (repeatable)")
     b.add_argument("--sizes", default="256,512")
@@ -248,6 +251,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--frame-size", type=int, default=256, help="bench light: frame edge in pixels")
     b.add_argument("--scenario", default=None, help="bench serve: comma-separated orbit,drag,fair (default all)")
     b.add_argument("--still-size", type=int, default=2048, help="bench serve fair: edge of the looping stills")
+    b.add_argument("--minutes", type=float, default=1.0, help="bench soak: how long the mixed clients run")
+    b.add_argument("--messages", type=int, default=1000, help="bench fuzz: messages to send")
+    b.add_argument("--seed", type=int, default=0, help="bench fuzz/soak: the random seed")
+    b.add_argument("--engine", default=None, help="bench fuzz/soak/faults: MODULE:CLASS or gl (the GL engine)")
+    b.add_argument("--repeat-faults", type=int, default=20, help="bench faults: kills per situation")
     b.set_defaults(fn=cmd_bench)
     from .cli_search import add_commands
     add_commands(sub)                      # volserve search, volserve jobs

@@ -404,7 +404,8 @@ class Gateway:
     # -- websocket -----------------------------------------------------------------
     async def _handler(self, ws: ServerConnection) -> None:
         outbox = Outbox(self.limits.max_outbox_bytes)
-        session = Session(self.services, outbox.put, peer=_peer(ws), wait_writable=outbox.wait_writable)
+        session = Session(self.services, outbox.put, peer=_peer(ws), wait_writable=outbox.wait_writable,
+                          writable=lambda: outbox.writable)
         self.sessions.add(session)
         self.outboxes[session] = outbox
         writer = asyncio.ensure_future(self._pump_out(ws, outbox, session.id))

@@ -354,12 +354,30 @@ class _Still:
 class StillLane:
     """A session's queued ``scene.render`` calls, served in order and in parts; each resolves a future."""
 
-    def __init__(self, session_id: str, scheduler: FrameScheduler) -> None:
+    def __init__(self, session_id: str, scheduler: FrameScheduler, *, writable: Callable[[], bool] | None = None,
+                 wait_writable: Callable[[], Awaitable[None]] | None = None) -> None:
         self.session_id = session_id
         self._scheduler = scheduler
         self._queue: deque[tuple[dict, asyncio.Future]] = deque()
         self._current: tuple[_Still, asyncio.Future] | None = None
         self._in_flight = False
+        # The connection's outbox: while it is over its bound (a client not reading) no still of
+        # it renders - the frames would only pile up - and the lane is woken when it drains.
+        self._writable = writable
+        self._wait_writable = wait_writable
+        self._waiter: asyncio.Task | None = None
+
+    def _blocked(self) -> bool:
+        if self._writable is None or self._writable():
+            return False
+        if self._wait_writable is not None and (self._waiter is None or self._waiter.done()):
+            self._waiter = asyncio.get_running_loop().create_task(self._wake_when_writable())
+        return True
+
+    async def _wake_when_writable(self) -> None:
+        assert self._wait_writable is not None
+        await self._wait_writable()
+        self._scheduler.wake()
 
     def __len__(self) -> int:
         return len(self._queue) + (1 if self._current is not None else 0)
@@ -383,7 +401,7 @@ class StillLane:
             return None
         self._drop_current_if_gone()
         if self._current is not None or any(not f.done() for _, f in self._queue):
-            return STILL
+            return None if self._blocked() else STILL
         return None
 
     def take(self) -> FrameJob | None:
@@ -427,6 +445,8 @@ class StillLane:
         self._scheduler.wake()
 
     def cancel_all(self) -> None:
+        if self._waiter is not None:
+            self._waiter.cancel()
         while self._queue:
             _, fut = self._queue.popleft()
             fut.cancel()

@@ -210,10 +210,13 @@ class Session:
         wait_writable: returns once the connection's outbox has room (the gateway's
             ``Outbox.wait_writable``); bus notifications wait for it, so a slow reader's
             notifications collapse to the latest per topic in its mailbox, not in its outbox.
+        writable: whether the outbox is below its bound now; while it is not, the connection's
+            stills wait (net/scheduler.py StillLane): a client that does not read gets no worker time.
     """
 
     def __init__(self, services: Services, emit: Callable[[str | bytes], None], peer: str = "",
-                 wait_writable: Callable[[], Awaitable[None]] | None = None) -> None:
+                 wait_writable: Callable[[], Awaitable[None]] | None = None,
+                 writable: Callable[[], bool] | None = None) -> None:
         self.services = services
         self.limits = services.limits
         self.emit = emit
@@ -224,7 +227,7 @@ class Session:
         self.subscriptions: dict[str, tuple[FrameStream, str]] = {}
         self.uploads: dict[str, Upload] = {}
         services.sessions.add(self)
-        self.stills = StillLane(self.id, services.scheduler)
+        self.stills = StillLane(self.id, services.scheduler, writable=writable, wait_writable=wait_writable)
         services.scheduler.add_lane(self.stills)
         self._tasks: set[asyncio.Task] = set()
         self.render_seq = itertools.count(1)
