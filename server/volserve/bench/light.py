@@ -199,11 +199,11 @@ def bench_terms(args, renderer) -> None:
         sweep = {}
         for spu in (2.0, 4.0, 6.0, 8.0, 12.0, 16.0, 20.0, 30.0, 50.0, 100.0, 200.0):
             sweep[spu] = err(at(run_cone(gl, cone_prog, sat.textures[0], grid, cone, spu, 0.0, d0)), ref_cone)["rmse"]
-        converged = sweep[200.0]
-        onset = max((s for s, e in sweep.items() if e > 2.0 * converged), default=None)
+        plateau = sweep[30.0]   # past ~30 cuboids per unit the error is the cache grid's, not the cuboids'
+        onset = max((s for s, e in sweep.items() if e > 2.0 * plateau), default=None)
         emit({"section": "cone_sweep", "dataset": vol.name, "cells": list(cells),
               "rmse_by_samples_per_unit": {f"{s:g}": e for s, e in sweep.items()},
-              "artefacts_below_or_at": onset, "criterion": "rmse > 2x the 200/unit cone's"}, args)
+              "artefacts_below_or_at": onset, "criterion": "rmse > 2x the 30/unit cone's"}, args)
         cone_prog.release()
         ray_prog.release()
 
