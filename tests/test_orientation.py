@@ -191,16 +191,28 @@ def test_model_refuses_a_direction_that_is_not_orthonormal() -> None:
 
 
 def test_shared_cthead_and_mr_series_share_one_convention(datasets_dir: Path) -> None:
-    """cthead carries no space: it is known as RPI (face at -y, vertex at slice 0); the MR series
-    carries its DICOM tags. Both then have superior at world +z and anterior at world -y."""
-    ct = open_volume(datasets_dir / "cthead.nrrd")
-    assert axis_codes(ct.direction) == "RPI" and ct.orientation.startswith("known")
+    """cthead carries no space, so it opens as LPS (what ITK assumes); a person who knows its
+    layout (face at -y, vertex at slice 0: RPI) names the axes when opening it. The MR series
+    carries its DICOM tags. Then both have superior at world +z and anterior at world -y."""
+    raw = open_volume(datasets_dir / "cthead.nrrd")
+    assert axis_codes(raw.direction) == "LPS" and raw.orientation == "default"
+    ct = open_volume(datasets_dir / "cthead.nrrd", orientation="RPI")
+    assert axis_codes(ct.direction) == "RPI" and ct.orientation == "request: RPI"
+    assert np.array_equal(ct.data, raw.data) and ct.origin == raw.origin
     mr = open_volume(datasets_dir / "mr-series")
     assert axis_codes(mr.direction) == "LPS" and mr.orientation == "dicom"
     assert mr.origin == pytest.approx((-106.32680907019, -123.07443807356, -32.000669002533))
     for vol in (ct, mr):
         d = np.asarray(vol.direction)
         assert (d @ [0, 0, 1])[2] != 0 and np.sign((d.T @ [0, 0, 1])[2]) == (1 if vol is mr else -1)
+
+
+def test_orientation_option_is_checked(tmp_path: Path) -> None:
+    np.save(tmp_path / "v.npy", np.zeros((3, 4, 5), np.uint8))
+    assert axis_codes(open_volume(tmp_path / "v.npy", orientation="asr").direction) == "ASR"
+    for bad in ("RLS", "XYZ", "RP"):
+        with pytest.raises(VolumeError, match="orientation"):
+            open_volume(tmp_path / "v.npy", orientation=bad)
 
 
 # -- rendering in patient space --------------------------------------------------------------------

@@ -91,8 +91,9 @@ def slices_settled(page, timeout_ms: int = 120_000) -> None:
         raise AssertionError(f"slice views not in sync: {state}") from e
 
 
-def open_dataset(page, server, path: str, **state) -> None:
-    open_viewer(page, server.url + hash_for({"dataset": {"path": path}, **state}))
+def open_dataset(page, server, path: str, orientation: str | None = None, **state) -> None:
+    ds = {"path": path, **({"orientation": orientation} if orientation else {})}
+    open_viewer(page, server.url + hash_for({"dataset": ds, **state}))
     wait_for_still(page)
     slices_settled(page)
 
@@ -237,10 +238,31 @@ def test_standard_views_show_the_expected_face(server, page) -> None:
     no_errors(page)
 
 
+def test_axes_picker_reopens_a_file_with_named_axes(server, page) -> None:
+    """cthead's file names no space: it opens as LPS (face-down); the Axes picker (codes from
+    server.hello) re-opens it as RPI, the server reports the request as the source, the link keeps it."""
+    open_dataset(page, server, "cthead.nrrd")
+    codes = page.evaluate("Array.from(document.querySelectorAll('#axes option')).map((o) => o.value)")
+    hello = page.evaluate("volserve.caps.raw.orientation.axes_codes")
+    assert codes == [""] + hello and len(hello) == 48
+    info = lambda: page.evaluate("async () => (await volserve.rpc.call('volume.info', {id: volserve.session.volumeId})).orientation")  # noqa: E731
+    assert info()["axes"] == "LPS" and info()["source"] == "default"
+    page.select_option("#axes", "RPI")
+    # The file is opened again: a new scene and stream (their frame numbers start over).
+    page.wait_for_function("volserve.dataset && volserve.dataset.orientation === 'RPI'", timeout=120000)
+    wait_for_still(page)
+    got = info()
+    assert got["axes"] == "RPI" and got["source"] == "request: RPI"
+    page.wait_for_function("location.hash.length > 1")
+    assert page.evaluate("volserve.dataset") == {"path": "cthead.nrrd", "orientation": "RPI"}
+    no_errors(page)
+
+
 @pytest.mark.parametrize("path,name", [("cthead.nrrd", "cthead"), ("mr-series", "mr-series")])
 def test_readme_screenshots(server, page, path, name) -> None:
-    """The page with the slice views on real data, for the README (test-artifacts/browser/)."""
-    open_dataset(page, server, path)
+    """The page with the slice views on real data, for the README (test-artifacts/browser/).
+    cthead's file carries no orientation: it is opened with its axes named (RPI)."""
+    open_dataset(page, server, path, orientation="RPI" if name == "cthead" else None)
     if name == "cthead":   # the crosshair off-centre, a ruler on the axial view
         x, y = page.evaluate("(w) => volserve.slices.byName.coronal.clientOf(w)", [20.0, 0.0, 25.0])
         page.mouse.click(x, y)
@@ -267,7 +289,7 @@ def test_readme_screenshots(server, page, path, name) -> None:
 def test_projections_are_windowed_and_follow_the_slice_window(server, page) -> None:
     """MinIP in the 3D view: the server's automatic window by default (not black), then the
     slices' window once the person picks it, moving with a right-drag on a slice view."""
-    open_dataset(page, server, "cthead.nrrd")
+    open_dataset(page, server, "cthead.nrrd", orientation="RPI")
     seq = page.evaluate("volserve.stats.last.seq")
     page.select_option("#compositing", "minip")
     wait_for_still(page, after_seq=seq)

@@ -72,6 +72,11 @@ def pointer(err: "ValidationError", prefix: str) -> str:
         missing = [k for k in err.validator_value if k not in inst]
         if missing:
             parts.append(_escape(missing[0]))
+    elif err.validator == "dependentRequired" and isinstance(inst, dict):
+        # The field that needs another one is what the sender added by mistake (or half-way).
+        needy = [k for k, needs in err.validator_value.items() if k in inst and any(n not in inst for n in needs)]
+        if needy:
+            parts.append(_escape(needy[0]))
     elif err.validator == "additionalProperties" and isinstance(inst, dict) and err.validator_value is False:
         props = err.schema.get("properties", {}) if isinstance(err.schema, dict) else {}
         extra = [k for k in inst if k not in props]

@@ -26,12 +26,14 @@ import { ScreenshotPanel } from './screenshot.js';
 import { UploadPanel } from './upload.js';
 import { MaterialPanel } from './material.js';
 import { IlluminationPanel } from './illumination.js';
+import { LightDrag } from './lightdrag.js';
 import { CropHandles } from './cropbox.js';
 import { Shortcuts } from './shortcuts.js';
 import { SliceViews } from './slices.js';
 import { OrientationOverlay } from './orientation.js';
 import { foldableSections } from './panels.js';
 import { JobsPanel } from './jobs.js';
+import { AxesPicker } from './axes.js';
 
 const STREAM_MAX_SIDE = 1024; // cap on the streamed frame size (device pixels): bandwidth and server time
 const RESIZE_SETTLE_MS = 200;
@@ -69,6 +71,12 @@ class App {
     this.slices = new SliceViews({ root: $('slice-views'), toolbar: $('slice-bar'), onError: (e, context) => this._error(e, context),
       onCursor: (point, planes) => Object.assign(this.orientation, { cursor: point, planes, showPlanes: planes.length > 0 }).draw(),
       onProjectionWindow: (window, interacting) => this._renderEdited({ window }, { interacting }) });
+    // Files without orientation open as LPS; the person names their axes (re-opens the file).
+    this.axes = new AxesPicker($('axes'), (code) => {
+      if (!this.dataset || !this.dataset.path) return;
+      const { orientation, ...ds } = this.dataset;
+      this._openDataset(code ? { ...ds, orientation: code } : ds, { keepView: false });
+    });
     const onError = (e, context) => this._error(e, context);
     this.session = new SceneSession({ onError });
     this.frames = new FrameStream({ viewer: this.viewer, stats: this.stats, onError, onDrawn: () => this._drawn() });
@@ -128,6 +136,8 @@ class App {
     });
     this.material = new MaterialPanel({ box: $('material'), onChange: (patch, opts) => this._renderEdited(patch, opts) });
     this.illumination = new IlluminationPanel({ box: $('illumination'), onChange: (patch, opts) => this._renderEdited(patch, opts) });
+    this.lightDrag = new LightDrag({ stage: document.querySelector('.stage'), view: $('view'), panel: this.lights,
+      camera: () => this.camera });
     this.cropHandles = new CropHandles({
       stage: document.querySelector('.stage'), view: $('view'), camera: () => this.camera, button: $('crop-handles'),
       extent: () => volumeExtent(this.session.info), crop: () => this.clipPanel.cropBox,
@@ -253,6 +263,7 @@ class App {
     $('stat-gl').title = `${gl.vendor || ''} ${gl.version || ''}`.trim();
     this.renderControls.setCapabilities(caps);
     this.orientation.setCapabilities(caps);
+    this.axes.setCapabilities(caps);
     this.slices.setCapabilities(caps);
     this.tfEditor.setCapabilities(caps);
     this.lights.setCapabilities(caps);
@@ -298,6 +309,7 @@ class App {
       this.dataset = ds;
       this.jobsPanel.datasetChanged();
       showVolumeInfo(info);
+      this.axes.show(ds, info);
       await this._presetsFor(info);
       this.tfEditor.setHistogram(info.histogram, info.value_range);
       this.clipPanel.setVolume(info);

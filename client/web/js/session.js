@@ -67,7 +67,8 @@ export class SceneSession {
     const gen = this.generation;
     let opened = uploaded;
     if (!opened) {
-      const params = dataset.path ? { path: dataset.path } : { synthetic: dataset.synthetic };
+      const params = dataset.path ? { path: dataset.path, ...(dataset.orientation ? { orientation: dataset.orientation } : {}) }
+        : { synthetic: dataset.synthetic };
       try {
         opened = await rpc.call('volume.open', params, { timeoutMs: OPEN_TIMEOUT_MS, onId: (id) => { this.openRequest = id; } });
       } finally {

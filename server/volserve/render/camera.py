@@ -233,4 +233,16 @@ def orientation_capabilities() -> dict:
     return {"space": "LPS", "centered": True,
             "labels": {"x": ["R", "L"], "y": ["A", "P"], "z": ["I", "S"]},   # [negative, positive] end
             "views": {name: {"direction": list(w), "up": list(u)} for name, (w, u) in STANDARD_VIEWS.items()},
-            "default_view": list(DEFAULT_VIEW), "fill": FILL}
+            "default_view": list(DEFAULT_VIEW), "fill": FILL,
+            # volume.open's orientation: every way to name the voxel axes (one letter per patient axis).
+            "axes_codes": axes_codes()}
+
+
+def axes_codes() -> list[str]:
+    """The 48 axis-code triples (e.g. ``RPI``) ``volume.open {orientation}`` accepts, LPS first."""
+    from itertools import permutations, product
+    out = []
+    for perm in permutations(range(3)):
+        for signs in product((0, 1), repeat=3):
+            out.append("".join(("LR", "PA", "SI")[axis][sign] for axis, sign in zip(perm, signs)))
+    return out

@@ -21,8 +21,9 @@ __all__ = ["open_volume", "list_datasets", "read_raw", "RAW_OPTIONS", "FILE_EXTE
 
 log = logging.getLogger(__name__)
 
-#: Keyword options of :func:`open_volume`; all but ``spacing`` describe a headerless raw file.
-RAW_OPTIONS = ("dims", "dtype", "endian", "spacing", "offset")
+#: Keyword options of :func:`open_volume`; all but ``spacing`` and ``orientation`` describe a
+#: headerless raw file.
+RAW_OPTIONS = ("dims", "dtype", "endian", "spacing", "offset", "orientation")
 
 #: File extensions with a self-describing reader (lower case; ".nii.gz" is matched first).
 _READERS: dict[str, Callable[[Path], Volume]] = {
@@ -110,6 +111,33 @@ def _open_raw(path: Path, options: dict[str, Any]) -> Volume:
 
 
 def open_volume(path: str | Path, **raw_options: Any) -> Volume:
+    """Open a volume (see :func:`_open`); ``orientation`` (axis codes such as ``RPI``) then
+    replaces the direction the file gives, for files that carry none or a wrong one."""
+    codes = raw_options.pop("orientation", None)
+    vol = _open(path, **raw_options)
+    return vol if codes is None else with_axes(vol, codes)
+
+
+def with_axes(vol: Volume, codes: str) -> Volume:
+    """The same voxels with the voxel axes pointing where ``codes`` says (i, j, k; LPS letters).
+
+    The origin is kept; ``orientation`` records that the caller named the axes.
+    """
+    from .formats.orientation import axes_direction
+    try:
+        direction = axes_direction(str(codes))
+    except (KeyError, ValueError) as e:
+        raise VolumeError(f"{vol.source}: orientation {codes!r} must be three letters from L/R, P/A, S/I, "
+                          f"one per patient axis (e.g. RPI): {e}") from None
+    try:
+        return Volume(vol.data, spacing=vol.spacing, name=vol.name, source=vol.source,
+                      nonfinite_replaced=vol.nonfinite_replaced, direction=direction, origin=vol.origin,
+                      orientation=f"request: {str(codes).upper()}")
+    except (TypeError, VolumeError) as e:
+        raise VolumeError(f"{vol.source}: bad orientation {codes!r}: {e}") from e
+
+
+def _open(path: str | Path, **raw_options: Any) -> Volume:
     """Open a volume file or directory, choosing the reader by extension or content.
 
     Args:

@@ -60,6 +60,10 @@ async def volume_open(session: Session, params: dict) -> dict:
         key = f"file:{target}:{st.st_mtime_ns}:{st.st_size}"
         spec: dict = {"path": str(target)}
         where = "/params/path"
+        if "orientation" in params:
+            codes = axis_codes_param(params["orientation"])
+            spec["options"] = {"orientation": codes}
+            key += f":axes={codes}"   # the same file with other axes is another volume
     else:
         synth = params["synthetic"]
         key = "synthetic:" + json.dumps(synth, sort_keys=True, separators=(",", ":"))
@@ -68,6 +72,16 @@ async def volume_open(session: Session, params: dict) -> dict:
     loaded = await cancellable(session, acquire(session, key, spec, where, is_file="path" in params),
                                what=f"opening {params.get('path') or 'the synthetic volume'}", where=where)
     return add_volume(session, key, spec, loaded)
+
+
+def axis_codes_param(codes: str) -> str:
+    """``volume.open``'s ``orientation``: three letters, one per patient axis (the schema checks the letters)."""
+    codes = codes.upper()
+    if sorted("LRPASI".index(c) // 2 for c in codes) != [0, 1, 2]:
+        raise InvalidParams(f"/params/orientation: {codes!r} names a patient axis twice; give one of L/R, "
+                            "one of P/A and one of S/I, in the order of the voxel axes i, j, k (e.g. RPI)",
+                            path="/params/orientation", reason="orientation")
+    return codes
 
 
 async def cancellable(session: Session, load, what: str, where: str, keys: tuple[str, ...] = ()) -> LoadedVolume:

@@ -73,8 +73,9 @@ def make_volume(data: np.ndarray, spacing: Sequence[float], path: str | Path,
                 name: str | None = None, *, direction=None, origin=None, orientation: str | None = None) -> Volume:
     """Build a Volume from a (Z, Y, X) array of any numeric dtype, naming the file in errors.
 
-    ``direction``/``origin`` (LPS, volume/model.py) default to what the file says nothing about:
-    the identity at the origin, unless :data:`~.orientation.KNOWN` knows the file.
+    ``direction``/``origin`` (LPS, volume/model.py) default to what a file that says nothing
+    means: the identity at the origin. A person who knows better names the axes when opening
+    (``open_volume(..., orientation="RPI")``, ``volume.open {orientation}``).
     """
     if data.ndim > 3:
         # Trailing/leading singleton axes (a 4D NIfTI with one frame, NRRD "kinds: scalar") are harmless.
@@ -83,11 +84,6 @@ def make_volume(data: np.ndarray, spacing: Sequence[float], path: str | Path,
         raise VolumeError(f"{path}: expected a 3D scalar volume, got an array of shape {tuple(data.shape)}")
     data = to_supported(data, path)
     kw = {}
-    if direction is None and Path(path).is_file():
-        from .orientation import known_orientation
-        known = known_orientation(path)
-        if known is not None:
-            direction, orientation = known[0], f"known: {known[1]}"
     if direction is not None:
         kw["direction"] = direction
         kw["orientation"] = orientation or "file"

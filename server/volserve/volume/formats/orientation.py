@@ -9,10 +9,7 @@ never has to deal with skewed grids; the residual is logged.
 
 from __future__ import annotations
 
-import hashlib
 import logging
-import os
-from pathlib import Path
 
 import numpy as np
 
@@ -81,38 +78,6 @@ def axes_direction(codes: str) -> np.ndarray:
         used.add(axis)
         d[axis, a] = sign
     return d
-
-
-# -- datasets whose files carry no orientation ------------------------------------------------------
-
-#: sha256 (of the whole file) → (axis codes, why). Only files that name no anatomical space are
-#: looked up, and only when their size matches an entry (so other files cost one stat).
-KNOWN = {
-    # The UNC CThead slices as one NRRD (no 'space' field): the face lies at -y (rows run
-    # anterior → posterior), slice 0 is the vertex (slices run superior → inferior); a
-    # non-mirrored grid then has its columns running to the patient's right.
-    "b96828f51d1b0a49526b55aa641eb2e090f5dda3c9d48d6bf3fe5cd2f1405cc4": (7257584, "RPI", "cthead (UNC CThead)"),
-}
-
-
-def known_orientation(path: str | Path) -> tuple[np.ndarray, str] | None:
-    """(direction, note) for a file in :data:`KNOWN`, else None."""
-    path = Path(path)
-    try:
-        size = os.stat(path).st_size
-    except OSError:
-        return None
-    candidates = {h: v for h, v in KNOWN.items() if v[0] == size}
-    if not candidates:
-        return None
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    entry = candidates.get(h.hexdigest())
-    if entry is None:
-        return None
-    return axes_direction(entry[1]), entry[2]
 
 
 def default_orientation() -> tuple[np.ndarray, np.ndarray]:
