@@ -17,7 +17,7 @@ Per dataset (``--dataset``, repeatable):
 * **popping**: for each renderer, the image change (covered RMSE) between consecutive
   rotation frames: the mean over the steps where splat_axis's major axis changes (45-degree
   boundaries) against the median over the other steps; and the change between the views
-  +-0.05 degrees around a boundary against the same pair around a mid-sector angle (no
+  +-0.05 degrees around a boundary against the same pair a quarter of a sector further on (no
   rotation to speak of: what remains is the flip). Ray casting is the control (no flip).
 
 Defaults: BENCH_TF (bench/render.py), step 1 voxel for every renderer (one sample, slice or
@@ -103,7 +103,9 @@ def axis_of(cam, vol, size: int) -> int:
 
 
 def flip_angles(base, vol, elevation: float, size: int) -> tuple[float | None, float | None]:
-    """An azimuth where the major axis changes (bisection to 1e-4 deg) and one mid-sector."""
+    """An azimuth where the major axis changes (bisection to 1e-4 deg) and a generic one of no flip:
+    a quarter of the way to the next flip (halfway would be an axis-aligned view, where a grid's
+    own aliasing makes a 0.1-degree turn change the image more than anywhere else)."""
     def ax(a):
         return axis_of(base.orbit(a, elevation), vol, size)
     grid = np.linspace(0.0, 360.0, 721)
@@ -114,9 +116,8 @@ def flip_angles(base, vol, elevation: float, size: int) -> tuple[float | None, f
             while hi - lo > 1e-4:
                 mid = 0.5 * (lo + hi)
                 lo, hi = (mid, hi) if ax(mid) == axes[i - 1] else (lo, mid)
-            # mid-sector: halfway to the next flip
             j = next((k for k in range(i + 1, len(grid)) if axes[k] != axes[i]), len(grid) - 1)
-            return 0.5 * (lo + hi), 0.5 * (grid[i] + grid[j])
+            return 0.5 * (lo + hi), 0.75 * grid[i] + 0.25 * grid[j]
     return None, None
 
 
