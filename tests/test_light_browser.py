@@ -74,6 +74,23 @@ def test_illumination_panel_and_light_shadows(server, page):
     assert spot["type"] == "spot" and spot["shadows"] is True and spot["cone_angle"] == 6
     assert page.locator("#light-spot").is_visible()
 
+    # Alt-drag in the view slides the selected light in the view plane (interactive, then a still).
+    box = page.locator("#view").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    camera_before = page.evaluate("volserve.camera.toJSON()")
+    page.keyboard.down("Alt")
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    for i in range(1, 6):
+        page.mouse.move(cx + 12 * i, cy)
+        page.wait_for_timeout(30)
+    page.mouse.up()
+    page.keyboard.up("Alt")
+    last = wait_for_still(page, after_seq=last["seq"])
+    moved = page.evaluate(_SCENE_GET_JS)["lights"][-1]
+    assert moved["position"][0] > spot["position"][0] + 1e-3, (spot["position"], moved["position"])
+    assert page.evaluate("volserve.camera.toJSON()") == camera_before, "an Alt-drag moves the light, not the camera"
+
     # Show the shadow factor alone, then the AO factor: frames change and the server holds the output.
     page.select_option("#render-output", "ao")
     last = wait_for_still(page, after_seq=last["seq"])

@@ -344,9 +344,9 @@ def test_all_splat_variants_compile(renderer):
     vert = source("splat_sheet.vert")
     for comp in ("EXTINCTION", "ALPHA_CORRECTED", "ALPHA_FIRST_ORDER"):
         for extra in ({}, {"LAYERED": True}, {"SHADING": True, "N_LIGHTS": 2}, {"LAYERED": True, "SHADING": True, "N_LIGHTS": 1},
-                      {"LIGHT_OUTPUT": 2, "LIGHT_AO": True}, {"LAYERED": True, "SHADING": True, "N_LIGHTS": 1,
-                                                              "LIGHT_MEDIUM": True, "LIGHT_AO": True, "N_SHADOWS": 1,
-                                                              "LIGHT_FACTOR": True}):
+                      {"LIGHT_OUTPUT": 2, "LIGHT_AO_SLOT": 0, "N_PACKS": 1},
+                      {"LAYERED": True, "SHADING": True, "N_LIGHTS": 1, "LIGHT_MEDIUM": True, "LIGHT_AO_SLOT": 0,
+                       "N_PACKS": 1, "LIGHT_FACTOR": True}):
             for planes in (0, 2):
                 defs = {f"COMPOSITING_{comp}": True, **extra, **({"N_CLIP_PLANES": planes} if planes else {})}
                 ctx.program(vertex_shader=vert, fragment_shader=source("splat_composite.frag", defs)).release()
