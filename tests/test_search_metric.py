@@ -136,19 +136,25 @@ def test_no_pixels_is_an_error_not_a_nan():
         vde_scores(np.zeros((1, 2, 4, 5), np.uint8), np.zeros((1, 2, 4, 4), bool))
 
 
-def test_search_noise_term_ignores_silhouettes_but_catches_pixel_noise():
-    """The for_resolution noise term: a clean disc passes, the same disc with pixel noise is cut off."""
+def test_search_noise_term_ignores_silhouettes_but_catches_speckle():
+    """The for_resolution noise term: a clean disc passes; speckle (what a narrow Gaussian on a noisy band of
+    the data renders: bright and dark pixels at random) is cut off; σ no longer decides (edges look like noise
+    to it at 64², see VdeParams.for_resolution)."""
     rng = np.random.default_rng(5)
     clean, ne = _blobby(rng, 6, 64, 64, noise=0.0)
-    noisy = np.clip(clean + rng.normal(0, 30, clean.shape), 0, 255).astype(np.uint8)
+    speckle = np.where(rng.random(clean.shape) < 0.5, rng.integers(0, 40, clean.shape),
+                       rng.integers(200, 256, clean.shape)).astype(np.uint8)
     params = VdeParams.for_resolution(64)
+    assert params.sigma_window is False and params.o_scale == pytest.approx(2 * 64 / 800)
     lit = vde_scores(clean[None], ne[None])
     c = vde_scores(clean[None], ne[None], params)
-    n = vde_scores(noisy[None], ne[None], params)
+    n = vde_scores(speckle[None], ne[None], params)
     assert lit.m_n[0] == 0.0                   # literal Table 3.1 at 64²: the silhouettes alone zero M_N
     assert c.m_n[0] > 0.9 and c.m[0] > 0
     assert n.m_n[0] < 0.1
-    assert n.m_h[0] > c.m_h[0]                 # the entropy alone would have preferred the noise
+    assert n.m_h[0] > c.m_h[0]                 # the entropy alone would have preferred the speckle
+    with_sigma = vde_scores(clean[None], ne[None], VdeParams(**{**params.__dict__, "sigma_window": True}))
+    assert with_sigma.m_n[0] <= c.m_n[0]       # σ's window can only lower it
 
 
 def test_vde_metric_of_rgba_frames_is_the_product_of_its_parts():

@@ -99,6 +99,8 @@ class VdeParams:
     b_theta: float = 30.0
     nonempty_only: bool = False
     o_scale: float = 1.0
+    #: apply σ's window (Eq. 3.14's first factor); the search does not (see :meth:`for_resolution`)
+    sigma_window: bool = True
 
     def __post_init__(self) -> None:
         if self.std_patch < 1 or self.dev_patch < 1:
@@ -108,19 +110,34 @@ class VdeParams:
 
     @classmethod
     def for_resolution(cls, size: int, reference: int = 800) -> VdeParams:
-        """The noise term of Table 3.1 as it acts on a ``reference``² viewport (the thesis's 800²), at ``size``².
+        """The noise term of Table 3.1 at search resolution ``size``²: the pixel deviation's window only.
 
         Patches cover the same fraction of the image as 20×20 and 10×10 pixels do
-        at the reference (at least 2×2), the pixel deviation is converted to the
-        reference scale, and the statistics skip empty pixels. Why: read
-        literally at search resolution (64²–256²), 20×20 patches span a third of
-        the image and every clean render's silhouettes give σ of 35–100 gray
-        levels, so M_N — hence M — is 0 for every candidate (measured on neghip
-        and engine: 240 of 240 random Gaussian TFs).
+        at the ``reference`` (the thesis's 800²; at least 2×2), the statistics skip
+        empty pixels, and the pixel deviation o is converted to the scale of a
+        ``reference/2`` viewport (``o_scale = 2·size/reference``). Why each:
+
+        * read literally at 64²–256², 20×20 patches span a third of the image and
+          every clean render's silhouettes give σ of 35–100 gray levels, so M_N —
+          hence M — is 0 for every candidate (240 of 240 random Gaussian TFs on
+          neghip and engine);
+        * σ's window is dropped. The thesis introduces o because σ "does not work
+          well if a patch contains a steep color gradient"; at search resolution
+          nearly every non-empty patch does (a surface's silhouette is one pixel
+          wide), so σ of clean structure (engine, the shells and cylinders of
+          neghip and the phantoms: σ 17–40) is as high as that of speckle (σ 36–64)
+          and its window kept only the smoothest, fog-like TFs (with it, every
+          top result on neghip and engine was a hazy box or a flat silhouette);
+        * o separates the two: clean structure 3.5–5.1, speckle from a narrow
+          Gaussian on a noisy band 7.2–7.8 at the 800² scale (engine, 64²). A
+          64² pixel of a 256³ volume averages several voxels of noise, halving its
+          deviation against the 800² viewport the window was set for; at the
+          400² scale the window passes structure (M_N ≥ 0.9) and cuts speckle
+          (M_N = 0), which is the noise term's purpose (Section 3.2.3).
         """
         f = size / reference
         return cls(std_patch=max(2, round(20 * f)), dev_patch=max(2, round(10 * f)), nonempty_only=True,
-                   o_scale=f)
+                   o_scale=2.0 * f, sigma_window=False)
 
 
 @dataclass(frozen=True)
@@ -186,7 +203,9 @@ def vde_scores(gray: np.ndarray, nonempty: np.ndarray, params: VdeParams = VdePa
         o = _patch_mean(_patch_means(_pixel_deviation(g), params.dev_patch) / len(NEIGHBOURS),
                         _patch_any(ne, params.dev_patch))
     o = o * params.o_scale
-    m_n = drop_off(sigma, params.a_sigma, params.b_sigma) * drop_off(o, params.a_o, params.b_o)
+    m_n = drop_off(o, params.a_o, params.b_o)
+    if params.sigma_window:
+        m_n = m_n * drop_off(sigma, params.a_sigma, params.b_sigma)
     theta = ne.reshape(b, v, -1).mean(axis=2).mean(axis=1)
     m_c = coverage_term(theta, params.b_theta)
     return VdeScores(m=m_h * m_n * m_c, m_h=m_h, m_n=m_n, m_c=m_c, sigma=sigma, o=o, theta=theta)

@@ -92,7 +92,9 @@ def vde_oracle(gray: np.ndarray, nonempty: np.ndarray, params: VdeParams = VdePa
     def window(x: float, a: float, b: float) -> float:     # Eq. 3.14, clamped at 0
         return max(0.0, 1.0 - (x / a) ** b)
 
-    m_n = window(sigma, params.a_sigma, params.b_sigma) * window(o, params.a_o, params.b_o)
+    m_n = window(o, params.a_o, params.b_o)
+    if params.sigma_window:
+        m_n *= window(sigma, params.a_sigma, params.b_sigma)
     theta = sum(ne.sum() / ne.size for ne in masks) / nv   # Eqs. 3.16–3.17
     m_c = 1.0 - (1.0 - theta) ** params.b_theta            # Eq. 3.18
     return {"m": m_h * m_n * m_c, "m_h": m_h, "m_n": m_n, "m_c": m_c, "sigma": sigma, "o": o, "theta": theta}
