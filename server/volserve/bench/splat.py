@@ -8,8 +8,9 @@ Per dataset (``--dataset``, repeatable):
 * **rotation**: ``--frames`` frames (125) of one full turn about the volume's y axis (camera
   from +z, y up, tilted by ``--elevation``) at a constant angular step, ``--size`` pixels square (512), elevation ``--elevation``, for every
   renderer of ``--renderer`` in this one run (``name:step`` sets one renderer's step, e.g.
-  ``splat_view:0.5``, 2x z-supersampling); mean frames per second (frames over wall time,
-  read-back included, after one warm-up frame) and its ratio to ``splat_view``.
+  ``splat_view:0.5``, 2x z-supersampling), frame by frame in turn; mean frames per second
+  (frames over wall time, read-back included, after one warm-up frame) and its ratio to
+  ``splat_view``, and the ratio of median frame times.
 * **error**: the first frame of each renderer, extinction and first-order alpha (thesis
   Fig. 5.3), against the converged float64 reference of the extinction integral (and the
   alpha image also against the reference of its own integral), on ``--ref-pixels`` pixels:
@@ -154,32 +155,31 @@ def run(args) -> list[dict]:
         angles = orbit_angles(frames)
         cams = [cam0.orbit(a, args.elevation) for a in angles]
         flips = [k for k in range(1, frames) if axis_of(cams[k], vol, size) != axis_of(cams[k - 1], vol, size)]
-        fps = {}
-        change_rows = []
-        first = {}
-        timed = []
-        for name in names:
-            sc = scene(vol, name, args, camera=cams[0])
-            first[name] = renderer.render(sc, vol, size, size)       # warm-up: builds, compiles
-            prev, changes, t_total, times = None, [], 0.0, []
-            for cam in cams:
+        # Frame by frame, every renderer in turn on the same view: a shared machine's load then
+        # falls on all of them alike (a renderer's frames in one block would not share it).
+        scenes = {name: scene(vol, name, args, camera=cams[0]) for name in names}
+        first = {name: renderer.render(sc, vol, size, size) for name, sc in scenes.items()}   # warm-up
+        prev = dict(first)
+        times: dict[str, list[float]] = {name: [] for name in names}
+        changes: dict[str, list[float]] = {name: [] for name in names}
+        for k, cam in enumerate(cams):
+            for name, sc in scenes.items():
                 sc.update({"camera": cam.to_json()})
                 t0 = time.perf_counter()
                 img = renderer.render(sc, vol, size, size)
-                dt = time.perf_counter() - t0
-                t_total += dt
-                times.append(dt * 1e3)
-                if prev is not None:
-                    changes.append(covered_change(prev, img))
-                prev = img
-            fps[name] = frames / t_total
-            timed.append({"kind": "rotation", **base, "renderer": name, "frames": frames, "width": size,
-                          "height": size, "fps": fps[name], "ms_mean": 1e3 * t_total / frames,
-                          "ms_median": statistics.median(times)})
-            change_rows.append((name, changes))
-        for row in timed:   # ratios in one run, on one machine
-            row["fps_ratio_to_splat_view"] = row["fps"] / fps["splat_view"] if "splat_view" in fps else None
-            emit(row)
+                times[name].append(time.perf_counter() - t0)
+                if k:
+                    changes[name].append(covered_change(prev[name], img))
+                prev[name] = img
+        del prev
+        fps = {name: frames / sum(t) for name, t in times.items()}
+        med = {name: statistics.median(t) for name, t in times.items()}
+        change_rows = list(changes.items())
+        for name in names:   # ratios in one run, on one machine
+            emit({"kind": "rotation", **base, "renderer": name, "frames": frames, "width": size, "height": size,
+                  "fps": fps[name], "ms_mean": 1e3 / fps[name], "ms_median": 1e3 * med[name],
+                  "fps_ratio_to_splat_view": fps[name] / fps["splat_view"] if "splat_view" in fps else None,
+                  "median_ratio_to_splat_view": med["splat_view"] / med[name] if "splat_view" in med else None})
         # popping along the rotation, and at a boundary against a mid-sector pair
         at_flip, mid = flip_angles(cam0, vol, args.elevation, size)
         for name, changes in change_rows:
