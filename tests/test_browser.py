@@ -173,7 +173,7 @@ def test_hash_restores_the_view(server, page, browser):
     page.mouse.down()
     page.mouse.move(box["x"] + 320, box["y"] + 150, steps=8)
     page.mouse.up()
-    page.select_option("#compositing", "alpha")
+    page.select_option("#compositing", "alpha_corrected")
     wait_for_still(page, after_seq=first["seq"])
     page.wait_for_function("location.hash.length > 10 && volserve.scheduler.idle")
     page.wait_for_timeout(500)  # the hash is written 300 ms after the last edit
@@ -189,8 +189,8 @@ def test_hash_restores_the_view(server, page, browser):
         restored = other.evaluate("volserve.camera.toJSON()")
         for key in ("position", "target", "up"):
             assert restored[key] == pytest.approx(camera[key], abs=1e-4)
-        assert other.evaluate("volserve.render.compositing") == "alpha"
-        assert other.locator("#compositing").input_value() == "alpha"
+        assert other.evaluate("volserve.render.compositing") == "alpha_corrected"
+        assert other.locator("#compositing").input_value() == "alpha_corrected"
         assert other.evaluate("volserve.tf") == tf or other.evaluate("volserve.presetName") == page.evaluate("volserve.presetName")
         assert other.locator("#messages .msg.error").count() == 0
     finally:
