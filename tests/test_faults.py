@@ -19,8 +19,10 @@ import asyncio
 import http.client
 import os
 import signal
+import tempfile
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -299,3 +301,21 @@ def test_seeded_fuzz_finds_no_internal_error_crash_or_silence(seed):
     assert out["unanswered"] == 0 and not out["unexpected_closes"], out
     assert sum(rep.codes.values()) >= 500 and {-32600, -32602, -32700} <= set(rep.codes), rep.codes
     assert "Traceback" not in open(log).read()
+
+
+def test_what_the_long_fuzz_run_found_is_answered():
+    """bench fuzz --messages 100000 --seed 12 found tf.sample with a domain near the float limit
+    answering -32603 (np.round overflowed to inf); the samples now come back finite."""
+    cfg = ServerConfig(host="127.0.0.1", port=0, data_dir=Path(tempfile.mkdtemp()), state_dir=Path(tempfile.mkdtemp()),
+                       engine_factory=FAKE_ENGINE)
+    srv = ServerThread(cfg).start()
+    try:
+        async def go():
+            async with AsyncClient.connect(srv.url, timeout=30) as c:
+                a = await c.call("tf.sample", {"tf": {"preset": "ramp-grayscale"}, "domain": [3.0, 1e308]})
+                b = await c.call("tf.sample", {"tf": {"preset": "ramp-grayscale", "domain": [-1, 1e308]}})
+                return a, b
+        a, b = asyncio.run(go())
+    finally:
+        srv.stop()
+    assert a["values"][-1] == 1e308 and all(np.isfinite(a["values"])) and all(np.isfinite(b["values"]))

@@ -264,6 +264,7 @@ class Report:
         self.closes: Counter = Counter()
         self.unanswered = 0
         self.unexpected_closes: list[dict] = []
+        self.unanswered_examples: list[str] = []
         self.rss_mib: list[float] = []
         self.connections = 0
 
@@ -273,7 +274,7 @@ class Report:
                 "internal_errors": len(self.internal), "internal_examples": self.internal[:5],
                 "closes_by_code": dict(self.closes), "crashes": self.closes.get(1011, 0),
                 "unexpected_closes": self.unexpected_closes[:5],
-                "unanswered": self.unanswered,
+                "unanswered": self.unanswered, "unanswered_examples": self.unanswered_examples[:5],
                 "rss_mib": {"min": min(self.rss_mib, default=None), "max": max(self.rss_mib, default=None),
                             "last": self.rss_mib[-1] if self.rss_mib else None}}
 
@@ -333,6 +334,7 @@ async def fuzz(url: str, messages: int, seed: int, token: str | None, rss=lambda
                     for reply in replies:
                         if reply is None:
                             rep.unanswered += 1
+                            rep.unanswered_examples.append((msg if isinstance(msg, str) else repr(msg))[:300])
                             continue
                         err = reply.get("error")
                         code = err.get("code") if isinstance(err, dict) else "result"

@@ -82,6 +82,8 @@ SHUTDOWN_NOTICE_S = 1.0
 #: Longest URL path a static request may have. The page's longest path is under 40
 #: characters; 2048 is what browsers and proxies commonly allow. Longer gets 414.
 MAX_STATIC_PATH = 2048
+#: Seconds the server waits for a peer's answer to its closing handshake (websockets' default: 10).
+CLOSE_TIMEOUT_S = 2.0
 #: Seconds a client refused for max_connections is told to wait (Retry-After): about how long a
 #: viewer session's slot takes to free up is unknowable, so a short, jittered retry is the norm.
 RETRY_AFTER_S = 5
@@ -266,6 +268,8 @@ class Gateway:
             # Frames are JPEG/PNG (already compressed) or raw floats for scripts on fast links;
             # deflate would cost gateway CPU on every frame for little gain.
             compression=None,
+            # A peer that does not answer the closing handshake holds a stop (SIGTERM) this long, not 10 s.
+            close_timeout=CLOSE_TIMEOUT_S,
         )
         log.info("volserve listening on %s://%s:%s/ (data %s, state %s)", "https" if self.ssl_context else "http",
                  self.config.host, self.port, self.services.data_dir, self.services.state_dir)
@@ -477,6 +481,8 @@ class Gateway:
             finally:
                 if not send.done():
                     send.cancel()
+                elif not send.cancelled():
+                    send.exception()   # retrieved: a send that failed as the writer was cancelled logs nothing
             outbox.done(n)
 
 

@@ -73,19 +73,22 @@ class Limits:
     max_upload_bytes_total: int = 8 * GiB
     # Free space the uploads must leave on the state dir's disk (logs, the job store, the OS).
     upload_free_reserve_bytes: int = 1 * GiB
-    # Concurrent websocket connections: they all share one render worker; past ~64 each
-    # gets too small a share to be interactive, so refuse (HTTP 503) rather than degrade all.
-    max_connections: int = 64
+    # Concurrent websocket connections. Measured (docs/BENCHMARKS.md, "Robustness"): 100 mixed clients
+    # (70 viewers dragging now and then, still loops, upload cycles, reconnect loops, a non-reader)
+    # ran 10 minutes against one worker with 0 errors for the well-behaved ones; with the default 64
+    # the same mix had 36 refused (issue 12, hole 10). 128 leaves that mix room; past it each drag
+    # gets too small a share of the one worker, so refuse (HTTP 503, Retry-After) rather than degrade all.
+    max_connections: int = 128
     # Slow calls (render, volume.open/commit/list) running at once per connection: each
     # holds a queued still or a loading volume; 32 is far beyond what a viewer needs and
     # stops a script from queueing unbounded work on the shared worker.
     max_pending_requests: int = 32
-    # Bytes queued for one connection before the gateway stops reading its requests
-    # (back-pressure; reading resumes below half). 64 MiB holds four 1024^2 raw float frames
-    # or hundreds of JPEG frames, far more than a viewer keeps in flight, and a reader on a
-    # 100 Mbit/s link drains it in about 5 s; 64 connections at the bound are 4 GiB. A client
-    # that never reads cannot grow the server past it plus its max_pending_requests replies.
-    max_outbox_bytes: int = 64 * MiB
+    # Bytes queued for one connection before the gateway stops reading its requests and rendering
+    # its stills (back-pressure; both resume below half). 32 MiB holds two 1024^2 raw float frames or
+    # hundreds of JPEG frames, far more than a viewer keeps in flight, and a reader on a 100 Mbit/s
+    # link drains it in under 3 s; max_connections (128) at the bound are 4 GiB. A client that never
+    # reads cannot grow the server past it plus the one frame rendering for it.
+    max_outbox_bytes: int = 32 * MiB
     # Seconds a connection may make no send progress (nothing drained while data waits)
     # before it is dropped and its buffers freed. Longer than a phone's or a wifi roam's
     # typical stall (a few seconds) and than websockets' 20 s keepalive, short enough that a

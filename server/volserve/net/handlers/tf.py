@@ -70,7 +70,10 @@ async def tf_sample(session: Session, params: dict) -> dict:
         rgba = np.round(tf.evaluate(values), SAMPLE_DECIMALS)
     if not np.isfinite(rgba).all():  # e.g. control points so far apart that their spacing overflows
         raise InvalidParams("/params/tf: the TF has no finite value on this domain", path="/params/tf", reason="tf")
-    return {"domain": [lo, hi], "n": n, "values": np.round(values, SAMPLE_DECIMALS).tolist(),
+    # Round only what rounding cannot overflow: np.round(1e308, 6) is inf (found by bench fuzz).
+    with np.errstate(all="ignore"):
+        shown = np.where(np.abs(values) < 1e290, np.round(values, SAMPLE_DECIMALS), values)
+    return {"domain": [lo, hi], "n": n, "values": shown.tolist(),
             "color": rgba[:, :3].tolist(), "opacity": rgba[:, 3].tolist()}
 
 
