@@ -64,7 +64,9 @@ def test_a_drag_during_a_still_gets_frames_at_once(server, page):
                   "c.position = [c.position[0] * 0.9, c.position[1] * 1.1, c.position[2]]; "
                   "volserve.scheduler.push({camera: c}); })()")
     page.wait_for_timeout(300)
-    assert page.evaluate("volserve.stats.last.seq") == still["seq"], "the still should still be rendering"
+    last = page.evaluate("[volserve.stats.last.seq, volserve.stats.last.quality]")
+    # (its preview may be on screen already: a coarse frame of the new view, not the still)
+    assert last[0] == still["seq"] or last[1] == "interactive", f"the still should still be rendering: {last}"
 
     # ...and the person starts dragging while it renders.
     n0, _, _ = _frames(page)
