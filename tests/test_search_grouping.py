@@ -73,3 +73,14 @@ def test_result_rows_carry_an_applicable_tf_and_its_opacity():
     assert rows[0]["group"] == 0 and len({r["group"] for r in rows}) == len(rows)   # all thumbnails distinct
     with pytest.raises(ValueError):
         result_rows(run, (0.0, 1.0), thumbnails=thumbs[:1])
+
+
+def test_groups_do_not_chain():
+    """Complete linkage: x–y and y–z alike but x–z not → y joins x, z starts a group (single linkage chained)."""
+    x = np.zeros((10, 10), np.uint8)
+    y = x.copy()
+    y[:1] = 200                                    # 10 % of the pixels moved: 0.1 from x
+    z = y.copy()
+    z[1:2] = 200                                   # another 10 %: 0.1 from y, 0.2 from x
+    assert distances([x, y, z])[0, 2] == pytest.approx(0.2)
+    assert groups([x, y, z], threshold=0.15) == [0, 0, 1]

@@ -9,18 +9,25 @@ the index; dividing the fractions' L1 distance by 2 (its maximum) and by the
 |T| − 1 others does, so S_i ∈ [0, 1] whatever the thumbnail size.
 
 S_i is one number per result and two results with equal S_i need not look
-alike, so the groups come from the pairwise distances: single-linkage
-clusters at ``threshold`` (results closer than it, directly or through a
-chain, share a group). Groups are numbered 0, 1, … in the order of their best
-member, so group 0 holds the top result.
+alike, so the groups come from the pairwise distances: *complete* linkage in
+rank order — a result joins the first group all of whose members are closer
+than ``threshold`` to it, else it starts a new group. Groups are numbered
+0, 1, … in the order of their best member, so group 0 holds the top result.
+Single linkage (any chain of close pairs) put all 20 results of a neghip
+search in one group: hazy variants lie 0.09–0.13 apart and chain through
+the middle, so the iso-shells (0.18–0.24 from the hazes) joined them too.
+Measured there: pairwise distances 0.12 / 0.16 / 0.23 (10th / 50th / 90th
+percentile); at :data:`GROUP_THRESHOLD` 0.15 complete linkage gives 6 groups,
+the shells apart from the hazes.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: Histogram distance below which two thumbnails count as alike: a quarter of the pixels in other gray levels.
-GROUP_THRESHOLD = 0.25
+#: Histogram distance below which two thumbnails count as alike: 15 % of the pixels in other gray levels
+#: (see the module docstring for the measurement).
+GROUP_THRESHOLD = 0.15
 
 
 def histograms(thumbnails: list[np.ndarray]) -> np.ndarray:
@@ -48,21 +55,17 @@ def similarity_indices(thumbnails: list[np.ndarray]) -> np.ndarray:
 
 
 def groups(thumbnails: list[np.ndarray], threshold: float = GROUP_THRESHOLD) -> list[int]:
-    """Group id of each thumbnail (given in rank order): single linkage at ``threshold``."""
-    n = len(thumbnails)
+    """Group id of each thumbnail (given in rank order): complete linkage at ``threshold``, in rank order."""
     d = distances(thumbnails)
-    label = [-1] * n
-    next_id = 0
-    for i in range(n):
-        if label[i] >= 0:
-            continue
-        label[i] = next_id
-        stack = [i]
-        while stack:
-            k = stack.pop()
-            for j in range(n):
-                if label[j] < 0 and d[k, j] < threshold:
-                    label[j] = next_id
-                    stack.append(j)
-        next_id += 1
+    members: list[list[int]] = []
+    label = []
+    for i in range(len(thumbnails)):
+        for g, group in enumerate(members):
+            if all(d[i, j] < threshold for j in group):
+                group.append(i)
+                label.append(g)
+                break
+        else:
+            members.append([i])
+            label.append(len(members) - 1)
     return label
