@@ -10,7 +10,8 @@ along the camera's up axis), each framed like the server's default camera.
 an unlit single-colour image is then a pure function of the accumulated
 opacity. What turning it on changes, measured with ``python -m
 volserve.search.evaluate DATASETS --sizes 64 --count 40 --compare-shading``
-(40 random Gaussian candidates, 6 views at 64², 2-core llvmpipe): lit
+(40 random Gaussian candidates, 6 views at 64², 2-core llvmpipe; measured before the data footprint
+and the 64² noise term below changed the ratings): lit
 evaluations take 1.3× (neghip) to 2.4× (engine) as long; the ratings' rank
 correlation lit vs unlit is 0.95 on engine and 1.00 on aneurism but −0.25 on
 neghip, whose smooth blobs get their structure only from the lighting. Jitter is always off: the per-pixel hash
