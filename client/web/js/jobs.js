@@ -19,6 +19,8 @@ const fmtEta = (s) => {
   if (s < 90) return `≤ ${Math.ceil(s)} s`;
   return `≤ ${Math.ceil(s / 60)} min`;
 };
+// Offsets are small opacities per step (hazes across the volume): two significant digits, not 0.00.
+const fmtParam = (v) => (v === 0 || Math.abs(v) >= 0.01 ? v.toFixed(2) : v.toPrecision(2));
 const isDone = (state) => state === 'finished' || state === 'failed' || state === 'cancelled';
 
 /** The dataset fields of jobs.submit for the page's dataset ({path} or {synthetic}); null for an upload. */
@@ -226,7 +228,7 @@ export class JobsPanel {
   _card(id, r, job) {
     const img = el('img', { alt: `result ${r.rank}`, width: 72, height: 72 });
     img.dataset.rank = String(r.rank);
-    const params = Object.entries(r.params || {}).map(([k, v]) => `${paramName(k)} ${Number(v).toFixed(2)}`).join(' ');
+    const params = Object.entries(r.params || {}).map(([k, v]) => `${paramName(k)} ${fmtParam(Number(v))}`).join(' ');
     const card = el('button', { type: 'button', className: 'job-card', role: 'listitem',
       title: `Apply result ${r.rank}: ${params}` },
     img, el('span', { className: 'score', textContent: `#${r.rank} · ${Number(r.score).toFixed(3)}` }),
