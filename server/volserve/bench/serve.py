@@ -1,6 +1,6 @@
 """``volserve bench serve``: what a person dragging feels, on one server.
 
-Scenarios (``--scenario``, comma-separated; default ``orbit,drag,fair``):
+Scenarios (``--scenario``, comma-separated; default ``orbit,drag,fair``; also ``stages``):
 
 * ``orbit`` — N concurrent clients (``--clients``) each subscribe a 256² JPEG stream and orbit:
   a camera update with ``interacting: true``, then the first frame rendered from that version
@@ -10,6 +10,10 @@ Scenarios (``--scenario``, comma-separated; default ``orbit,drag,fair``):
   while it renders, drag for 2 s (an update every 33 ms with ``interacting: true``, as the page
   sends them): *press to first frame* and *drag frames/s*; then the time to the still after
   release. Stage medians (``render_ms``, ``readback_ms``, ``encode_ms``) of the drag frames.
+* ``stages`` — in this process (GL): the frame path after the passes the old way (float
+  read-back, CPU sRGB, JPEG) against the new (8-bit sRGB in a GL pass, read into the frame's
+  bytes, JPEG), frame against frame; ``render_ms``/``readback_ms``/``encode_ms`` are in every
+  frame header and the drag rows' medians.
 * ``fair`` — issue 12 hole 5: three clients loop ``scene.render`` stills (``--still-size``,
   default 2048) while a fourth orbits a 256² stream: the stream's frames/s and longest gap.
 
@@ -239,6 +243,56 @@ async def _fair(url: str, volume: dict, seconds: float, still_size: int) -> dict
             "stills_completed": sum(stills)}
 
 
+def _frame_path(path: str, width: int = 1024, height: int = 821, repeat: int = 7) -> dict:
+    """In this process (GL): the frame path after the passes, the old way (float read-back + flip,
+    CPU sRGB + JPEG) against the new (GL 8-bit sRGB pass + read into the frame's bytes, JPEG), frame
+    against frame, medians in ms."""
+    import numpy as np
+
+    from ..render.camera import framing_camera
+    from ..render.encode import encode_frame, encode_srgb8
+    from ..render.engine import Engine
+    from ..render.readback import RowReader
+    from ..render.scene import Scene
+    e = Engine()
+    r = e.renderer
+    spec = {"path": path}
+    d = e.describe({"key": "k", "spec": spec})
+    vol = e.volume("k", spec)
+    sc = Scene.from_json({"tf": d["default_tf"]}, default_camera=framing_camera(np.asarray(d["extent"])), max_lights=8)
+    w, h = width, height
+    r.render(sc, vol, w, h)
+    r.render(sc, vol, w, h, read=RowReader(r, "jpeg"))
+    old_rb, old_enc, new_rb, new_enc = [], [], [], []
+    for _ in range(repeat):
+        got: dict = {}
+
+        def float_read(target, sources, plan):
+            r.ctx.finish()
+            t = time.perf_counter()
+            data = target.fbo.read(components=4, dtype="f4")
+            img = np.ascontiguousarray(np.frombuffer(data, np.float32).reshape(h, w, 4)[::-1])
+            got["rb"] = time.perf_counter() - t
+            return img
+        img = r.render(sc, vol, w, h, read=float_read)
+        t = time.perf_counter()
+        encode_frame(img, "jpeg", 90)
+        old_enc.append((time.perf_counter() - t) * 1e3)
+        old_rb.append(got["rb"] * 1e3)
+        out = r.render(sc, vol, w, h, read=RowReader(r, "jpeg"))
+        t = time.perf_counter()
+        encode_srgb8(out.array(), "jpeg", 90)
+        new_enc.append((time.perf_counter() - t) * 1e3)
+        new_rb.append(out.readback_s * 1e3)
+    row = {"scenario": "stages", "volume": path, "size": [w, h], "repeat": repeat,
+           "old_float_readback_ms": _median(old_rb), "old_cpu_srgb_jpeg_ms": _median(old_enc),
+           "new_gl_srgb8_and_readback_ms": _median(new_rb), "new_jpeg_ms": _median(new_enc),
+           "readback_bytes_old": w * h * 16, "readback_bytes_new": w * h * 3}
+    row["ratio_old_over_new"] = round((row["old_float_readback_ms"] + row["old_cpu_srgb_jpeg_ms"])
+                                      / (row["new_gl_srgb8_and_readback_ms"] + row["new_jpeg_ms"]), 2)
+    return row
+
+
 def main(args) -> int:
     scenarios = [s.strip() for s in (getattr(args, "scenario", None) or "orbit,drag,fair").split(",") if s.strip()]
     data_dir = os.environ.get("VOLSERVE_DATA_DIR") or str(Path(__file__).resolve().parents[4] / "shared" / "datasets")
@@ -258,6 +312,9 @@ def main(args) -> int:
                     rows.append(asyncio.run(_run(url, n, args.seconds, orbit_volume, 256)))
             elif scenario == "drag":
                 rows.append(asyncio.run(_drag(url, drag_volume, 1024, 821)))
+            elif scenario == "stages":
+                p = drag_volume.get("path")
+                rows.append(_frame_path(str(Path(data_dir) / p) if p else str(Path(data_dir) / "aneurism.vti")))
             elif scenario == "fair":
                 rows.append(asyncio.run(_fair(url, drag_volume, args.seconds, getattr(args, "still_size", 2048))))
             else:
@@ -281,6 +338,11 @@ def _describe(row: dict) -> str:
                 f"press during a still -> first frame {row['press_to_first_frame_ms']} ms, "
                 f"{row['drag_frames_per_s']} drag frames/s ({row['drag_frame_size']}, stages {row['drag_stages']}), "
                 f"release -> still {row['release_to_still_ms']} ms (still stages {row['still_stages']})")
+    if row.get("scenario") == "stages":
+        return (f"frame path after the passes, {row['size'][0]}x{row['size'][1]} JPEG: float read-back "
+                f"{row['old_float_readback_ms']} ms + CPU sRGB/JPEG {row['old_cpu_srgb_jpeg_ms']} ms -> GL sRGB8 pass + "
+                f"read-back {row['new_gl_srgb8_and_readback_ms']} ms + JPEG {row['new_jpeg_ms']} ms "
+                f"({row['ratio_old_over_new']}x; {row['readback_bytes_old']} -> {row['readback_bytes_new']} bytes read)")
     if row.get("scenario") == "fair":
         return (f"3 clients looping {row['still_size']}^2 stills + one 256^2 stream: {row['stream_frames_per_s']} "
                 f"frames/s, latency p50 {row['stream_latency_ms_p50']} ms p95 {row['stream_latency_ms_p95']} ms, "
