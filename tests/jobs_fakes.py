@@ -68,7 +68,8 @@ def finished_job(service, evaluations: int = 300) -> str:
     store = service.store
     params = SearchJob.from_json({"kind": "tf_search", "synthetic": {"kind": "sphere", "size": 16},
                                   "budget": {"evaluations": evaluations}}).to_json()
-    job = store.submit("tf_search", params)
+    job = store.submit("tf_search", params, priority=1 << 30)  # ahead of anything the vectors queued
     claimed = store.claim("vectors", 10.0)
+    assert claimed is not None and claimed.id == job.id, "a job worker took the fake job: run with workers=0"
     run_search_job(store, claimed, ".", lambda j, v: SyntheticEvaluator(0.0, j.basis))
     return job.id

@@ -19,6 +19,7 @@ import pytest
 from gateway_helpers import TOKEN, start_server
 from test_protocol import INVALID, VALID, check_error
 
+from volserve.jobs.config import JobsConfig
 from volserve.net.errors import InternalError, LimitExceeded, RenderFailed, UnknownId
 from volserve.net.limits import Limits
 from volserve_client import AsyncClient, ConnectError
@@ -31,7 +32,7 @@ MAX_CONNECTIONS = 8
 def server(tmp_path_factory):
     srv = start_server(tmp_path_factory.mktemp("gateway"), token=TOKEN,
                        limits=Limits(frames_in_flight=FRAMES_IN_FLIGHT, max_connections=MAX_CONNECTIONS),
-                       still_delay=0.3)
+                       still_delay=0.3, jobs=JobsConfig(workers=0))  # jobs stay queued: $job is made here
     yield srv
     srv.stop()
 
@@ -50,13 +51,23 @@ def http_get(server, path: str) -> tuple[int, dict, bytes]:
     return resp.status, {k.lower(): v for k, v in resp.getheaders()}, body
 
 
-async def _state(c: AsyncClient) -> dict[str, str]:
+@pytest.fixture
+def job_id(server) -> str:
+    """The vectors' ``$job``: a finished job with results and thumbnails in this server's store.
+
+    One per test, since the ``jobs.delete`` vector removes its job."""
+    from jobs_fakes import finished_job
+    assert server.gateway is not None and server.gateway.services.jobs is not None
+    return finished_job(server.gateway.services.jobs)
+
+
+async def _state(c: AsyncClient, job: str) -> dict[str, str]:
     """The placeholder objects of proto/vectors/README.md."""
     vol = await c.open_volume(synthetic={"kind": "sphere", "size": 16})
     scene = await c.create_scene(vol)
     sub = await c.subscribe(scene, 8, 8, "raw", auto_ack=False)
     up = await c.call("volume.upload", {"name": "partial", "dims": [512, 512, 8], "dtype": "u1"})
-    return {"volume": vol.id, "scene": scene.id, "subscription": sub.id, "upload": up["upload"]}
+    return {"volume": vol.id, "scene": scene.id, "subscription": sub.id, "upload": up["upload"], "job": job}
 
 
 # -- the vectors over the socket -----------------------------------------------------------
@@ -67,10 +78,10 @@ def _substitute(message, state):
 
 
 @pytest.mark.parametrize("name,vector", INVALID, ids=[n for n, _ in INVALID])
-def test_invalid_vectors_over_socket(server, name, vector):
+def test_invalid_vectors_over_socket(server, job_id, name, vector):
     async def go():
         async with connect(server) as c:
-            state = await _state(c)
+            state = await _state(c, job_id)
             reply = await c.send_raw(_substitute(vector["message"], state))
             assert reply is not None, f"{name}: no reply"
             check_error(reply, vector["expect"], name)
@@ -80,10 +91,10 @@ def test_invalid_vectors_over_socket(server, name, vector):
 
 
 @pytest.mark.parametrize("name,vector", VALID, ids=[n for n, _ in VALID])
-def test_valid_vectors_over_socket(server, name, vector):
+def test_valid_vectors_over_socket(server, job_id, name, vector):
     async def go():
         async with connect(server) as c:
-            state = await _state(c)
+            state = await _state(c, job_id)
             expect = vector["expect"]
             text = _substitute(vector["message"], state)
             reply = await c.send_raw(text, timeout=0.5 if expect.get("no_response") else 10)
