@@ -249,12 +249,15 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--sat-sizes", default=None, help="bench light: SAT grid edges (default 64,128,192,256,512)")
     b.add_argument("--points", type=int, default=400, help="bench light: cache points compared with the dense reference")
     b.add_argument("--frame-size", type=int, default=256, help="bench light: frame edge in pixels")
-    b.add_argument("--scenario", default=None, help="bench serve: comma-separated orbit,drag,fair (default all)")
+    b.add_argument("--scenario", default=None, help="bench serve: comma-separated orbit,drag,fair,stages,job "
+                   "(default orbit,drag,fair)")
+    b.add_argument("--job-params", default=None, metavar="JSON", help="bench serve job: jobs.submit fields over "
+                   "the server's defaults, e.g. '{\"resolution\": 32}'")
     b.add_argument("--still-size", type=int, default=2048, help="bench serve fair: edge of the looping stills")
     b.add_argument("--minutes", type=float, default=1.0, help="bench soak: how long the mixed clients run")
     b.add_argument("--messages", type=int, default=1000, help="bench fuzz: messages to send")
     b.add_argument("--seed", type=int, default=0, help="bench fuzz/soak: the random seed")
-    b.add_argument("--engine", default=None, help="bench fuzz/soak/faults: MODULE:CLASS or gl (the GL engine)")
+    b.add_argument("--engine", default=None, help="bench fuzz/soak/faults/serve: MODULE:CLASS or gl (the GL engine)")
     b.add_argument("--repeat-faults", type=int, default=20, help="bench faults: kills per situation")
     b.set_defaults(fn=cmd_bench)
     from .cli_search import add_commands

@@ -14,6 +14,11 @@ Scenarios (``--scenario``, comma-separated; default ``orbit,drag,fair``; also ``
   read-back, CPU sRGB, JPEG) against the new (8-bit sRGB in a GL pass, read into the frame's
   bytes, JPEG), frame against frame; ``render_ms``/``readback_ms``/``encode_ms`` are in every
   frame header and the drag rows' medians.
+* ``job`` — issue 7: one client orbits ``--dataset`` (default aneurism) at the page's 1024×821 with
+  ``interacting: true`` for ``--seconds`` with no job, then with a ``tf_search`` job of the same volume
+  running (server defaults, ``--job-params`` JSON over them), then cancels it; ``--repeat`` times and a
+  last phase without, alternating. Per phase frames/s, latency (as ``orbit``), ``render_ms``, the job's
+  evaluations and (embedded server) each process's niceness and CPU seconds.
 * ``fair`` — issue 12 hole 5: three clients loop ``scene.render`` stills (``--still-size``,
   default 2048) while a fourth orbits a 256² stream: the stream's frames/s and longest gap.
 
@@ -44,12 +49,21 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _start_server(data_dir: str | None) -> tuple[subprocess.Popen, str]:
+def _start_server(data_dir: str | None, engine: str | None = None,
+                  jobs: dict | None = None) -> tuple[subprocess.Popen, str]:
+    """``volserve serve`` on a free port; ``engine``: ``--engine`` (tests: the fake engine); ``jobs``: the
+    config file's ``[jobs]`` table (``{"workers": 1}``: job workers run; their niceness stays the default)."""
     port = _free_port()
     state = tempfile.mkdtemp(prefix="volserve-bench-")
     cmd = [sys.executable, "-m", "volserve", "serve", "--host", "127.0.0.1", "--port", str(port), "--state-dir", state]
     if data_dir:
         cmd += ["--data-dir", data_dir]
+    if engine:
+        cmd += ["--engine", engine]
+    if jobs:
+        config = Path(state) / "volserve.json"
+        config.write_text(json.dumps({"jobs": jobs}))
+        cmd += ["--config", str(config)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     for _ in range(300):
         try:
@@ -243,6 +257,198 @@ async def _fair(url: str, volume: dict, seconds: float, still_size: int) -> dict
             "stills_completed": sum(stills)}
 
 
+def _proc_table() -> dict[int, tuple[int, int, float]]:
+    """pid -> (ppid, nice, cpu seconds) of every process (Linux /proc; empty elsewhere)."""
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    out: dict[int, tuple[int, int, float]] = {}
+    for d in Path("/proc").glob("[0-9]*") if Path("/proc/self/stat").exists() else ():
+        try:
+            s = (d / "stat").read_text()
+        except OSError:
+            continue
+        f = s[s.rindex(")") + 2:].split()        # fields from 3 (state) on; the name may hold spaces
+        out[int(d.name)] = (int(f[1]), int(f[16]), (int(f[11]) + int(f[12])) / tick)
+    return out
+
+
+def _server_processes(server_pid: int | None, render_pid: int | None) -> dict[str, dict]:
+    """The server's process tree by role: the gateway, the render worker (the pid /healthz names), job
+    workers (descendants at a niceness above the gateway's) and others (multiprocessing's helpers):
+    niceness (/proc/PID/stat field 19) and CPU seconds so far (utime + stime)."""
+    if server_pid is None:
+        return {}
+    table = _proc_table()
+    if server_pid not in table:
+        return {}
+    kids: dict[int, list[int]] = {}
+    for pid, (ppid, _, _) in table.items():
+        kids.setdefault(ppid, []).append(pid)
+    tree, todo = [], [server_pid]
+    while todo:
+        pid = todo.pop()
+        tree.append(pid)
+        todo += kids.get(pid, [])
+    base = table[server_pid][1]
+    roles: dict[str, dict] = {}
+    for pid in tree:
+        _, nice, cpu = table[pid]
+        role = ("gateway" if pid == server_pid else "render_worker" if pid == render_pid
+                else "job_worker" if nice > base else "other")
+        r = roles.setdefault(role, {"pids": [], "nice": [], "cpu_s": 0.0})
+        r["pids"].append(pid)
+        r["nice"].append(nice)
+        r["cpu_s"] += cpu
+    return roles
+
+
+def _cpu_delta(before: dict[str, dict], after: dict[str, dict]) -> dict[str, float]:
+    """CPU seconds each role used between two samples (a job worker that appeared counts from 0)."""
+    return {role: round(a["cpu_s"] - before.get(role, {}).get("cpu_s", 0.0), 2) for role, a in after.items()}
+
+
+async def _job(url: str, volume: dict, seconds: float, repeat: int, width: int = 1024, height: int = 821,
+               job_params: dict | None = None, server_pid: int | None = None) -> dict:
+    """Issue 7: orbit at interactive quality without a TF search, then with one running, alternately.
+
+    One client orbits (as ``orbit``: a camera update with ``interacting: true``, then the first frame of
+    that version or newer; latency = update sent -> that frame) for ``seconds``; then a ``tf_search`` job
+    of the same volume (the server's default search settings, ``job_params`` over them, a budget far
+    beyond the phase) is submitted; once it is running and has evaluated a candidate the client orbits
+    again for ``seconds``, then cancels the job and waits for ``cancelled``. ``repeat`` times, and a last
+    phase without a job, so a shared machine's load falls on both alike. Before each phase the still that
+    follows the previous orbit is awaited, so every phase starts on an idle render worker.
+    """
+    from volserve_client import AsyncClient
+    params = {"evaluations": 10_000_000, **(job_params or {})}
+    target = {"path": volume["path"]} if "path" in volume else {"synthetic": volume["synthetic"]}
+    async with AsyncClient.connect(url, timeout=600) as c:
+        vol = await c.open_volume(**volume)
+        scene = await c.create_scene(vol)
+        cam = dict(scene.scene["camera"])
+        pos = list(cam["position"])
+        r = math.hypot(pos[0], pos[2])
+        angle = math.atan2(pos[0], pos[2])
+        sub = await c.subscribe(scene, width, height, format="jpeg")
+        frames: list[tuple[float, dict]] = []
+        got = asyncio.Event()
+
+        async def reader() -> None:
+            async for f in sub:
+                frames.append((time.perf_counter(), f.header))
+                got.set()
+
+        task = asyncio.ensure_future(reader())
+
+        async def until_frame(pred, timeout: float = 600) -> None:
+            deadline = time.perf_counter() + timeout
+            while not any(pred(h) for _, h in frames):
+                got.clear()
+                if any(pred(h) for _, h in frames):
+                    break
+                waiter = asyncio.ensure_future(got.wait())
+                done, _ = await asyncio.wait({waiter, task}, timeout=max(0.0, deadline - time.perf_counter()),
+                                             return_when=asyncio.FIRST_COMPLETED)
+                waiter.cancel()
+                if task in done:
+                    task.result()
+                    raise RuntimeError("the frame stream ended")
+                if not done:
+                    raise TimeoutError(f"no such frame in {timeout} s")
+
+        render_pid = None
+        if server_pid is not None:
+            try:
+                health = url.replace("ws://", "http://").rsplit("/ws", 1)[0] + "/healthz"
+                with urllib.request.urlopen(health, timeout=5) as resp:
+                    render_pid = (json.loads(resp.read()).get("worker") or {}).get("pid")
+            except (OSError, ValueError):
+                pass
+        last_version = 0
+        await until_frame(lambda h: h.get("quality") == "still")
+
+        async def orbit() -> dict:
+            nonlocal angle, last_version
+            # Start on an idle worker: the still after the previous orbit (or the first) is done.
+            await until_frame(lambda h: h.get("quality") == "still" and (h.get("version") or 0) >= last_version)
+            await asyncio.sleep(0.2)
+            n0 = len(frames)
+            procs0 = _server_processes(server_pid, render_pid)
+            latencies: list[float] = []
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < seconds:
+                angle += 0.1
+                v = await c.update_scene(scene, camera={**cam, "position": [r * math.sin(angle), pos[1],
+                                                                            r * math.cos(angle)]},
+                                         interacting=True)
+                ts = time.perf_counter()
+                await until_frame(lambda h, v=v.version: (h.get("version") or 0) >= v)
+                latencies.append((time.perf_counter() - ts) * 1e3)
+                last_version = v.version
+            elapsed = time.perf_counter() - t0
+            procs1 = _server_processes(server_pid, render_pid)
+            got_frames = [h for t, h in frames[n0:] if t <= t0 + elapsed]
+            q = statistics.quantiles(latencies, n=20) if len(latencies) >= 2 else [float("nan")] * 19
+            row = {"seconds": round(elapsed, 2), "updates": len(latencies), "frames": len(got_frames),
+                   "frames_per_s": round(len(got_frames) / elapsed, 2),
+                   "latency_ms_p50": round(statistics.median(latencies), 1) if latencies else None,
+                   "latency_ms_p95": round(q[18], 1),
+                   "render_ms_p50": _median([h.get("render_ms") for h in got_frames]),
+                   "frame_size": [got_frames[-1].get("width"), got_frames[-1].get("height")] if got_frames else None}
+            if procs1:
+                row["cpu_s"] = _cpu_delta(procs0, procs1)
+                row["nice"] = {role: p["nice"] for role, p in procs1.items()}
+            return row
+
+        phases: list[dict] = []
+        for i in range(repeat):
+            phases.append({"phase": "without", "repeat": i, **await orbit()})
+            t_submit = time.perf_counter()
+            job = await c.submit_job(**target, **params)
+            while not (job.state == "running" and job.progress.evaluations > 0):
+                if job.done:
+                    raise RuntimeError(f"the search job ended {job.state} before the phase: {job.error}")
+                await asyncio.sleep(0.2)
+                job = await c.get_job(job)
+            submit_to_evaluating_s = time.perf_counter() - t_submit
+            e0 = job.progress.evaluations
+            with_row = await orbit()
+            job = await c.get_job(job)
+            e1 = job.progress.evaluations
+            state_during = job.state
+            t_cancel = time.perf_counter()
+            await c.cancel_job(job)
+            while not job.done and time.perf_counter() - t_cancel < 60:
+                await asyncio.sleep(0.1)
+                job = await c.get_job(job)
+            phases.append({"phase": "with_job", "repeat": i, **with_row, "job": {
+                "id": job.id, "params": {k: job.params.get(k) for k in ("basis", "algorithm", "views", "resolution",
+                                                                         "seed", "budget")},
+                "submit_to_evaluating_s": round(submit_to_evaluating_s, 2), "state_during": state_during,
+                "evaluations": e1 - e0, "evaluations_per_s": round((e1 - e0) / with_row["seconds"], 2),
+                "cancel_to_end_s": round(time.perf_counter() - t_cancel, 2), "end_state": job.state}})
+            if job.done:
+                try:
+                    await c.delete_job(job)
+                except Exception:   # noqa: BLE001 - the bench's row matters more than the clean-up
+                    pass
+        phases.append({"phase": "without", "repeat": repeat, **await orbit()})
+        task.cancel()
+
+    def med(phase: str, key: str, sub_key: str | None = None):
+        vals = [(p[key] or {}).get(sub_key) if sub_key else p[key] for p in phases if p["phase"] == phase]
+        return _median(vals)
+
+    summary = {ph: {"frames_per_s": med(ph, "frames_per_s"), "latency_ms_p50": med(ph, "latency_ms_p50"),
+                    "latency_ms_p95": med(ph, "latency_ms_p95"), "render_ms_p50": med(ph, "render_ms_p50")}
+               for ph in ("without", "with_job")}
+    summary["with_job"]["evaluations_per_s"] = med("with_job", "job", "evaluations_per_s")
+    with_phases = [p for p in phases if p["phase"] == "with_job"]
+    return {"scenario": "job", "volume": volume, "size": [width, height], "seconds": seconds, "repeat": repeat,
+            "job_params": params, "phases": phases, "medians": summary,
+            "job_evaluations": sum(p["job"]["evaluations"] for p in with_phases),
+            "jobs_cancelled": sum(p["job"]["end_state"] == "cancelled" for p in with_phases)}
+
+
 def _frame_path(path: str, width: int = 1024, height: int = 821, repeat: int = 7) -> dict:
     """In this process (GL): the frame path after the passes, the old way (float read-back + flip,
     CPU sRGB + JPEG) against the new (GL 8-bit sRGB pass + read into the frame's bytes, JPEG), frame
@@ -302,8 +508,10 @@ def main(args) -> int:
                                   else {"synthetic": {"kind": "marschner_lobb"}})
     proc = None
     url = args.url
+    engine = getattr(args, "engine", None)
     if url is None:
-        proc, url = _start_server(data_dir)
+        proc, url = _start_server(data_dir, None if engine in (None, "gl") else engine,
+                                  {"workers": 1} if "job" in scenarios else None)
     rows = []
     try:
         for scenario in scenarios:
@@ -317,8 +525,13 @@ def main(args) -> int:
                 rows.append(_frame_path(str(Path(data_dir) / p) if p else str(Path(data_dir) / "aneurism.vti")))
             elif scenario == "fair":
                 rows.append(asyncio.run(_fair(url, drag_volume, args.seconds, getattr(args, "still_size", 2048))))
+            elif scenario == "job":
+                job_params = json.loads(getattr(args, "job_params", None) or "{}")
+                rows.append(asyncio.run(_job(url, drag_volume, args.seconds, max(1, int(getattr(args, "repeat", 3))),
+                                             job_params=job_params, server_pid=proc.pid if proc else None)))
+                rows[-1]["engine"] = engine or "gl"
             else:
-                raise SystemExit(f"bench serve: unknown scenario {scenario!r} (orbit, drag, fair)")
+                raise SystemExit(f"bench serve: unknown scenario {scenario!r} (orbit, drag, fair, stages, job)")
             row = rows[-1]
             if args.json:
                 print(json.dumps(row), flush=True)
@@ -332,6 +545,21 @@ def main(args) -> int:
 
 
 def _describe(row: dict) -> str:
+    if row.get("scenario") == "job":
+        lines = [f"orbit {row['size'][0]}x{row['size'][1]} on {row['volume']} without / with a TF search running "
+                 f"({row['repeat']} x {row['seconds']} s phases, alternating; medians):"]
+        for ph in ("without", "with_job"):
+            m = row["medians"][ph]
+            lines.append(f"  {ph:8s} {m['frames_per_s']} frames/s, latency p50 {m['latency_ms_p50']} ms "
+                         f"p95 {m['latency_ms_p95']} ms, render_ms {m['render_ms_p50']}"
+                         + (f", job {m['evaluations_per_s']} evaluations/s" if ph == "with_job" else ""))
+        for p in row["phases"]:
+            j = p.get("job") or {}
+            lines.append(f"    {p['phase']:8s} #{p['repeat']}: {p['frames_per_s']} frames/s, p50 {p['latency_ms_p50']} ms, "
+                         f"p95 {p['latency_ms_p95']} ms, render_ms {p['render_ms_p50']}, cpu_s {p.get('cpu_s')}"
+                         + (f", job {j['evaluations']} evaluations, ended {j['end_state']}" if j else ""))
+        lines.append(f"  job evaluations {row['job_evaluations']}, cancelled {row['jobs_cancelled']}/{row['repeat']}")
+        return "\n".join(lines)
     if row.get("scenario") == "drag":
         return (f"drag on {row['volume']} at {row['size'][0]}x{row['size'][1]}: first frame {row['open_to_first_frame_ms']} ms "
                 f"({row['first_frame_quality']} {row['first_frame_size']}), still {row['open_to_still_ms']} ms; "
