@@ -40,6 +40,9 @@ uniform int u_max_steps;
 #ifdef LIGHT_OUTPUT   // render.output shadow / ao: one lighting term instead of the colour
 #include "include/light.glsl"
 #endif
+#ifdef GRADIENT_OPACITY   // the TF's second curve: tau scaled by f(|grad v|) (include/gradient_opacity.glsl)
+#include "include/gradient_opacity.glsl"
+#endif
 
 #ifdef SKIP_EMPTY
 uniform sampler3D u_empty;      // EmptySpaceMap: 1 where the TF is transparent over a brick's value range
@@ -209,8 +212,17 @@ void main() {
         float tau_len = c.a * u_inv_ref_step * len;      // tau(t_i) * dt
         if (tau_len > 0.0) {
             vec3 rgb = c.rgb;
+#ifdef GRADIENT_OPACITY
+            // Eq. 2.28 with tau scaled by f(|grad v|): this segment's opacity is 1 - exp(-f tau dt).
+            vec3 g;
+            tau_len *= gradient_factor(tc, g);
+#endif
 #ifdef SHADING
+#ifdef GRADIENT_OPACITY
+            rgb = shade_gradient(rgb, p, g, d);   // the gradient just fetched: shading.glsl's shade() would fetch it again
+#else
             rgb = shade(rgb, p, tc, d);
+#endif
 #endif
 #ifdef LIGHT_OUTPUT
             rgb = vec3(light_output(p));

@@ -37,6 +37,9 @@ uniform float u_slice_spacing;  // world units
 #ifdef LIGHT_OUTPUT   // render.output shadow / ao: one lighting term instead of the colour
 #include "include/light.glsl"
 #endif
+#ifdef GRADIENT_OPACITY   // the TF's second curve: tau scaled by f(|grad v|) (include/gradient_opacity.glsl)
+#include "include/gradient_opacity.glsl"
+#endif
 
 #ifdef SKIP_EMPTY
 uniform sampler3D u_empty;      // EmptySpaceMap: 1 where the TF is transparent over a brick's value range
@@ -78,8 +81,17 @@ void main() {
     float tau_len = s.a * u_inv_ref_step * len;
     if (tau_len <= 0.0) discard;
     vec3 rgb = s.rgb;
+#ifdef GRADIENT_OPACITY
+    vec3 g;
+    tau_len *= gradient_factor(tc, g);   // tau scaled by f(|grad v|): opacity 1 - exp(-f tau len)
+    if (tau_len <= 0.0) discard;
+#endif
 #ifdef SHADING
+#ifdef GRADIENT_OPACITY
+    rgb = shade_gradient(rgb, p, g, d);
+#else
     rgb = shade(rgb, p, tc, d);
+#endif
 #endif
 #ifdef LIGHT_OUTPUT
     rgb = vec3(light_output(p));

@@ -182,3 +182,28 @@ def test_engine_rebuilds_the_scene_from_the_wire_and_keys_on_the_gateways_versio
     eng.drop_volume("k")
     left = list(eng.renderer.cache._entries)
     assert left and all(n.kind in ("program", "frame_target") for n in left) and FrameTarget(16, 16) in left
+
+
+def test_gradient_opacity_edits_rebuild_only_the_tf_tables():
+    """The curve's points are uniforms: turning it on compiles one variant (and, with auto gradients on a
+    small volume, builds the gradient field once); moving a point rebuilds only the TF-keyed tables."""
+    r = Renderer()
+    vol = make_synthetic({"kind": "phantom", "size": 32})
+    sc = Scene.from_json({"tf": {"preset": "ramp-grayscale"}}, default_camera=framing_camera(vol.extent))
+    r.render(sc, vol, 32, 32)
+
+    def step(edit: dict) -> dict:
+        before = dict(r.cache.builds)
+        sc.update(edit)
+        r.render(sc, vol, 32, 32)
+        return _delta(before, dict(r.cache.builds))
+
+    tf = sc.tf.to_json()
+    tables = {"tf_table": 1, "tf_lut": 1, "empty_space_map": 1}
+    assert step({"tf": {**tf, "gradient_opacity": {"points": [[0, 0], [0.05, 1]]}}}) == {
+        **tables, "program": 1, "gradient_field": 1}
+    assert step({"tf": {**tf, "gradient_opacity": {"points": [[0, 0.2], [0.08, 1]]}}}) == tables
+    assert step({"tf": {**tf, "gradient_opacity": {"points": [[0, 0.2], [0.03, 0.5], [0.08, 1]]}}}) == tables
+    # Disabled: the program without it is still cached; the gradient field stays for shading.
+    assert step({"tf": {**tf, "gradient_opacity": {"points": [[0, 0.2], [0.08, 1]], "enabled": False}}}) == tables
+    assert step({"render": {"shading": True}}) == {"program": 1}

@@ -12,29 +12,13 @@
 #endif
 
 uniform vec4 u_material;       // ambient, diffuse, specular, shininess
-uniform vec3 u_texel;          // one voxel in texture coordinates, per axis
-uniform vec3 u_inv_2spacing;   // 1 / (2 * spacing): central differences in physical units
-#ifdef GRADIENT_PRECOMPUTED
-uniform sampler3D u_grad;      // GradientField resource (data units per physical length)
-#endif
+#include "include/gradient.glsl"
 #if N_LIGHTS > 0
 uniform vec4 u_light_vec[N_LIGHTS];    // world: towards the light (w = 0) or its position (w = 1)
 uniform vec3 u_light_color[N_LIGHTS];  // colour x intensity
 #endif
 // light-cache terms, spot/area factors (render.illumination)
 #include "include/light.glsl"
-
-vec3 gradient_at(vec3 tc) {
-#ifdef GRADIENT_PRECOMPUTED
-    return texture(u_grad, tc).xyz;
-#else
-    vec3 g;
-    g.x = texture(u_volume, tc + vec3(u_texel.x, 0, 0)).r - texture(u_volume, tc - vec3(u_texel.x, 0, 0)).r;
-    g.y = texture(u_volume, tc + vec3(0, u_texel.y, 0)).r - texture(u_volume, tc - vec3(0, u_texel.y, 0)).r;
-    g.z = texture(u_volume, tc + vec3(0, 0, u_texel.z)).r - texture(u_volume, tc - vec3(0, 0, u_texel.z)).r;
-    return g * u_inv_2spacing;
-#endif
-}
 
 // color: classified colour at world point p with gradient g (any positive scale), seen along
 // view_dir. Splatting passes the gradient it reconstructed (splat_composite.frag).

@@ -106,6 +106,15 @@ class EmptySpaceMap(Node):
         return tex
 
 
+def gradient_field_scale(value_range: tuple[float, float], spacing: tuple[float, float, float]) -> float:
+    """What the GradientField texture is divided by: (max − min) / smallest spacing, a bound on every
+    component of a voxel central or one-sided difference (compute/fields.py: gradient_field), so
+    texel × this is data units per world length."""
+    width = float(value_range[1]) - float(value_range[0])
+    bound = width / float(min(spacing))
+    return bound if bound > 0 and np.isfinite(bound) else 1.0
+
+
 @dataclass(frozen=True)
 class GradientField(Node):
     """Central-difference gradients (thesis Eq. 2.30) as a half-float RGB 3D texture."""
@@ -118,11 +127,10 @@ class GradientField(Node):
 
         from ..compute.fields import gradient_field
         volume = ctx.volume(self.volume)
-        # Shading needs only the direction: scale into [-1, 1] so half floats (11-bit
-        # mantissa, max 65504) hold 16-bit data on fine spacings too, at half the memory.
+        # Scale into [-1, 1] so half floats (11-bit mantissa, max 65504) hold 16-bit data on fine
+        # spacings too, at half the memory; by a bound planners know (gradient opacity needs the length).
         g = gradient_field(volume.data, volume.spacing)
-        peak = float(np.abs(g).max())
-        g = np.ascontiguousarray(g / peak if peak > 0 else g, dtype=np.float16)
+        g = np.ascontiguousarray(g / gradient_field_scale(volume.value_range, volume.spacing), dtype=np.float16)
         tex = ctx.gl.texture3d(volume.dims, 3, g.tobytes(), dtype="f2")
         tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
         tex.repeat_x = tex.repeat_y = tex.repeat_z = False
@@ -196,4 +204,4 @@ class TargetBuffers:
 
 
 __all__ = ["BRICK", "CompiledProgram", "EmptySpaceMap", "FrameTarget", "GradientField", "MinMaxBricks",
-           "ProgramVariant", "TargetBuffers", "TfLut", "TfTable", "VolumeTexture"]
+           "ProgramVariant", "TargetBuffers", "TfLut", "TfTable", "VolumeTexture", "gradient_field_scale"]

@@ -254,6 +254,7 @@ class Scene:
             render = _parse("render", preset.render, render.merged, render)
         render = _parse("render", obj.get("render"), render.merged, render)
         lights = _parse("lights", obj.get("lights"), lambda j: parse_lights(j, max_lights), None)
+        _refuse_gradient_opacity(tf, render, default_lights() if lights is None else lights, "tf" in obj)
         return cls(camera=camera, tf=tf, lights=default_lights() if lights is None else lights, render=render,
                    versions=dict(versions or {}), max_lights=max_lights)
 
@@ -287,6 +288,8 @@ class Scene:
             new["render"] = render
         if "lights" in parts:
             new["lights"] = _parse("lights", parts["lights"], lambda j: parse_lights(j, self.max_lights), self.lights)
+        _refuse_gradient_opacity(new.get("tf", self.tf), new.get("render", self.render),
+                                 new.get("lights", self.lights), "tf" in parts)
         old_lights = {lt.id: lt for lt in self.lights}
         changed = set()
         versions = {**self.versions, "light": dict(self.versions["light"])}
@@ -303,6 +306,47 @@ class Scene:
                                  else next_version() for lt in self.lights}
         self.versions = versions
         return changed
+
+
+def gradient_opacity_conflict(tf: TransferFunction, render: RenderOptions,
+                              lights: tuple[Light, ...]) -> tuple[str, str] | None:
+    """Why this scene cannot apply its TF's gradient opacity: (message, path of the conflicting field
+    relative to the scene), or None. Renderers implementing it list ``gradient_opacity`` in their
+    table entry's features; the light caches are built from the TF's extinction without the factor,
+    so the models and outputs that read them are refused rather than shadowed by the wrong medium."""
+    if not tf.gradient_active:
+        return None
+    from .renderers import RENDERERS
+    entry = RENDERERS[render.renderer]
+    if "gradient_opacity" not in entry.features:
+        having = [e.name for e in RENDERERS.values() if "gradient_opacity" in e.features]
+        return (f"renderer {render.renderer!r} does not implement gradient opacity ({' and '.join(having)} do); "
+                "switch renderer or disable tf.gradient_opacity", "/render/renderer")
+    if render.compositing not in ("extinction", "alpha_corrected", "alpha_first_order"):
+        return (f"gradient opacity scales the extinction of the integrating compositing forms; the projection "
+                f"{render.compositing!r} has none", "/render/compositing")
+    if render.output != "color":
+        return (f"render.output {render.output!r} reads the light cache, which is built without the gradient "
+                "opacity factor", "/render/output")
+    if render.lighting == "extinction":
+        return ("illumination model 'extinction' builds its light caches (ambient occlusion, soft shadows) from the "
+                "TF's extinction without the gradient opacity factor; use 'phong' or disable tf.gradient_opacity",
+                "/render/illumination/model")
+    if render.lighting == "phong_shadows":
+        for i, lt in enumerate(lights):
+            if lt.shadows:
+                return ("shadow rays (illumination model 'phong_shadows') are cast through the TF's extinction "
+                        "without the gradient opacity factor", f"/lights/{i}/shadows")
+    return None
+
+
+def _refuse_gradient_opacity(tf: TransferFunction, render: RenderOptions, lights: tuple[Light, ...],
+                             tf_given: bool) -> None:
+    """SceneError for :func:`gradient_opacity_conflict`, at ``/tf/gradient_opacity`` when the TF is being set."""
+    conflict = gradient_opacity_conflict(tf, render, lights)
+    if conflict is not None:
+        message, path = conflict
+        raise SceneError(message, "/tf/gradient_opacity" if tf_given else path)
 
 
 def _preset(name: Any):

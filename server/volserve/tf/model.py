@@ -11,6 +11,16 @@ JSON form (``proto/README.md``, scene ``tf``)::
      "domain": [0, 255], "opacity_scale": 1.0}
     {"basis": {"kind": "gaussian", "mu": 0.5, "sigma": 0.1}, "colormap": "viridis"}
     {"preset": "ct-bone", "opacity_scale": 0.5}
+    {"points": [...], "gradient_opacity": {"points": [[0, 0], [40, 1]], "enabled": true}}
+
+``gradient_opacity`` (optional, any TF form) is VTK's/Slicer's second curve
+(``vtkVolumeProperty::SetGradientOpacity``): a factor in [0, 1], piecewise linear in the
+gradient magnitude ``|∇v|`` and constant beyond the first and last point, that scales the
+extinction coefficient τ of every sample (so a slab's opacity is 1 − exp(−f·τ·Δ)).
+``|∇v|`` is in **data units per world length unit** (the unit of the volume's spacing, mm for
+medical data): the central differences of the trilinear field at ±1 voxel per axis,
+``(v(x + e_i) − v(x − e_i)) / (2·spacing_i)``, as ``shading.glsl``'s ``gradient_at`` and the
+reference compute it. Absent, disabled or 1 everywhere, it costs nothing (:attr:`GradientOpacity.active`).
 
 Normalisation (what :meth:`TransferFunction.to_json` writes): numbers as
 floats, points **sorted** by x (stable, so equal x keep their order and make
@@ -35,7 +45,66 @@ from .errors import TFError, array, number, obj, only_keys
 #: Colormap of a basis TF that names none.
 DEFAULT_COLORMAP = "grayscale"
 
-_TF_KEYS = ("points", "basis", "colormap", "domain", "opacity_scale", "preset")
+_TF_KEYS = ("points", "basis", "colormap", "domain", "opacity_scale", "preset", "gradient_opacity")
+#: Points of a gradient-opacity curve at most (the shaders hold them in a uniform array: include/gradient_opacity.glsl).
+MAX_GRADIENT_POINTS = 32
+
+
+@dataclass(frozen=True)
+class GradientOpacity:
+    """The gradient-opacity curve: (|∇v|, factor) points, sorted by |∇v| (stable: equal |∇v| make a step).
+
+    ``|∇v|`` ≥ 0 in data units per world length unit (see the module docstring); factor in [0, 1].
+    ``enabled`` false keeps the curve (an editor's toggle) but applies nothing.
+    """
+
+    points: tuple[tuple[float, float], ...]
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        pts = array(self.points, "/points")
+        if not 1 <= len(pts) <= MAX_GRADIENT_POINTS:
+            raise TFError(f"a gradient-opacity curve has 1 to {MAX_GRADIENT_POINTS} points, got {len(pts)}", "/points")
+        checked = []
+        for i, p in enumerate(pts):
+            g, f = array(p, f"/points/{i}", 2)
+            g, f = number(g, f"/points/{i}/0"), number(f, f"/points/{i}/1")
+            if g < 0:
+                raise TFError(f"gradient magnitude {g} must be >= 0", f"/points/{i}/0")
+            if not 0.0 <= f <= 1.0:
+                raise TFError(f"factor {f} is outside [0, 1]", f"/points/{i}/1")
+            checked.append((g, f))
+        if not isinstance(self.enabled, bool):
+            raise TFError("enabled must be true or false", "/enabled")
+        object.__setattr__(self, "points", tuple(sorted(checked, key=lambda p: p[0])))
+
+    @property
+    def active(self) -> bool:
+        """Whether it changes anything: enabled and some factor below 1."""
+        return self.enabled and any(f != 1.0 for _, f in self.points)
+
+    def factor(self, magnitude: ArrayLike) -> np.ndarray:
+        """The factor (float64) at gradient magnitudes; right-continuous at a step, as :meth:`TransferFunction.evaluate`."""
+        g = np.asarray(magnitude, dtype=np.float64)
+        xs = np.array([p[0] for p in self.points])
+        fs = np.array([p[1] for p in self.points])
+        idx = np.searchsorted(xs, g, side="right")
+        left = np.clip(idx - 1, 0, len(xs) - 1)
+        right = np.clip(idx, 0, len(xs) - 1)
+        width = xs[right] - xs[left]
+        t = np.where(width > 0, (g - xs[left]) / np.where(width > 0, width, 1.0), 0.0)
+        return fs[left] + t * (fs[right] - fs[left])
+
+    def to_json(self) -> dict[str, Any]:
+        return {"points": [[g, f] for g, f in self.points], "enabled": self.enabled}
+
+    @classmethod
+    def from_json(cls, value: Any) -> GradientOpacity:
+        o = obj(value, "")
+        only_keys(o, ("points", "enabled"), "")
+        if "points" not in o:
+            raise TFError("missing 'points'", "/points")
+        return cls(tuple(array(o["points"], "/points")), o.get("enabled", True))
 
 
 @dataclass(frozen=True)
@@ -88,6 +157,8 @@ class TransferFunction:
     colormap: str | None = None
     domain: tuple[float, float] | None = None
     opacity_scale: float = 1.0
+    #: The second curve: a factor of the gradient magnitude on every sample's extinction (None: none).
+    gradient_opacity: GradientOpacity | None = None
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -124,6 +195,14 @@ class TransferFunction:
         if scale < 0:
             raise TFError("opacity_scale must be >= 0", "/opacity_scale")
         object.__setattr__(self, "opacity_scale", scale)
+        if self.gradient_opacity is not None and not isinstance(self.gradient_opacity, GradientOpacity):
+            raise TFError(f"expected a GradientOpacity, got {type(self.gradient_opacity).__name__}",
+                          "/gradient_opacity")
+
+    @property
+    def gradient_active(self) -> bool:
+        """Whether the gradient-opacity curve changes anything (renderers add its shader code only then)."""
+        return self.gradient_opacity is not None and self.gradient_opacity.active
 
     # -- evaluation -----------------------------------------------------------------------------------------
 
@@ -205,6 +284,8 @@ class TransferFunction:
         if self.domain is not None:
             out["domain"] = list(self.domain)
         out["opacity_scale"] = self.opacity_scale
+        if self.gradient_opacity is not None:
+            out["gradient_opacity"] = self.gradient_opacity.to_json()
         return out
 
     @classmethod
@@ -242,8 +323,14 @@ class TransferFunction:
         domain = o.get("domain")
         if domain is not None:
             domain = tuple(array(domain, "/domain", 2))
+        gradient = None
+        if o.get("gradient_opacity") is not None:
+            try:
+                gradient = GradientOpacity.from_json(o["gradient_opacity"])
+            except TFError as e:
+                raise e.under("/gradient_opacity") from None
         return cls(points=points, basis=basis, colormap=colormap, domain=domain,  # type: ignore[arg-type]
-                   opacity_scale=o.get("opacity_scale", 1.0))
+                   opacity_scale=o.get("opacity_scale", 1.0), gradient_opacity=gradient)
 
 
 def _merge_preset(o: Mapping[str, Any]) -> dict[str, Any]:

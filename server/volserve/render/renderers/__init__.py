@@ -24,7 +24,8 @@ class RendererEntry:
     description: str
     compositing: tuple[str, ...]          # the compositing forms it supports, default first
     plan: Callable[["Scene", "VolumeMeta", "FrameRequest"], "Plan"]
-    #: Sampling options beyond the step it implements ("preintegrated", "adaptive"); others are refused.
+    #: Sampling options beyond the step it implements ("preintegrated", "adaptive") and "gradient_opacity"
+    #: (the TF's second curve, render/scene.py: gradient_opacity_conflict); others are refused.
     features: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
@@ -35,7 +36,7 @@ class RendererEntry:
 RENDERERS: dict[str, RendererEntry] = {
     e.name: e for e in (
         RendererEntry("raycast", raycast.DESCRIPTION, raycast.COMPOSITING, raycast.plan, raycast.FEATURES),
-        RendererEntry("slicing", slicing.DESCRIPTION, slicing.COMPOSITING, slicing.plan),
+        RendererEntry("slicing", slicing.DESCRIPTION, slicing.COMPOSITING, slicing.plan, slicing.FEATURES),
         RendererEntry("splat_axis", splat_axis.DESCRIPTION, splat_axis.COMPOSITING, splat_axis.plan),
         RendererEntry("splat_view", splat_view.DESCRIPTION, splat_view.COMPOSITING, splat_view.plan),
         RendererEntry("splat_layered", splat_layered.DESCRIPTION, splat_layered.COMPOSITING, splat_layered.plan),

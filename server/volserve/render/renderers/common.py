@@ -15,7 +15,8 @@ import numpy as np
 
 from ..geometry import box_bounds
 from ..lighting import world_lights
-from ..nodes import BRICK, EmptySpaceMap, GradientField, Node, TfLut, VolumeTexture
+from ...tf.model import MAX_GRADIENT_POINTS
+from ..nodes import BRICK, EmptySpaceMap, GradientField, Node, TfLut, VolumeTexture, gradient_field_scale
 from ..plan import GRADIENT_AUTO_MAX_VOXELS, VolumeMeta
 from ..transfer import reference_step, table_layout
 
@@ -108,9 +109,13 @@ def skip_empty(scene: "Scene", volume: VolumeMeta, f: Feature) -> None:
                        "u_brick_dims": tuple(int(math.ceil(n / BRICK)) for n in volume.dims)})
 
 
-def shading(scene: "Scene", volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> None:
-    """Blinn–Phong over the scene's lights (shading.glsl); the light count is compile-time."""
-    f.defines["SHADING"] = True
+def gradient_source(volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> float:
+    """The gradient ``gradient_at`` reads (include/gradient.glsl): the GradientField node or central
+    differences on the fly, by ``render.gradients``; shading and gradient opacity share it.
+
+    Returns the factor from ``length(gradient_at)`` to data units per world length: the field's
+    scale (render/nodes.py: gradient_field_scale), or A of the texel mapping on the fly.
+    """
     precompute = opts.gradients == "precomputed" or (
         opts.gradients == "auto" and volume.voxels <= GRADIENT_AUTO_MAX_VOXELS)
     if precompute:
@@ -118,9 +123,32 @@ def shading(scene: "Scene", volume: VolumeMeta, opts: "RenderOptions", f: Featur
         f.resources["u_grad"] = GradientField(volume.version)
     dims = np.array(volume.dims, dtype=np.float64)
     spacing = np.array(volume.spacing)
+    f.uniforms.update({"u_texel": tuple(1.0 / dims), "u_inv_2spacing": tuple(1.0 / (2.0 * spacing))})
+    return gradient_field_scale(volume.value_range, volume.spacing) if precompute else volume.value_mapping[0]
+
+
+def gradient_opacity(scene: "Scene", volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> None:
+    """The TF's gradient-opacity curve as uniforms (include/gradient_opacity.glsl): nothing unless it is active.
+
+    The points are uniforms, not a resource: editing them rebuilds no texture and compiles no
+    program (the array size is the fixed MAX_GRADIENT_POINTS).
+    """
+    go = scene.tf.gradient_opacity
+    if go is None or not go.active:
+        return
+    scale = gradient_source(volume, opts, f)
+    pts = list(go.points)
+    f.defines["GRADIENT_OPACITY"] = MAX_GRADIENT_POINTS
+    f.uniforms.update({"u_gop": pts + [pts[-1]] * (MAX_GRADIENT_POINTS - len(pts)), "u_gop_n": len(pts),
+                       "u_grad_mag": float(scale)})
+
+
+def shading(scene: "Scene", volume: VolumeMeta, opts: "RenderOptions", f: Feature) -> None:
+    """Blinn–Phong over the scene's lights (shading.glsl); the light count is compile-time."""
+    f.defines["SHADING"] = True
+    gradient_source(volume, opts, f)
     m = opts.material
-    f.uniforms.update({"u_material": (m.ambient, m.diffuse, m.specular, m.shininess),
-                       "u_texel": tuple(1.0 / dims), "u_inv_2spacing": tuple(1.0 / (2.0 * spacing))})
+    f.uniforms["u_material"] = (m.ambient, m.diffuse, m.specular, m.shininess)
     lights = world_lights(scene.lights, scene.camera)
     f.defines["N_LIGHTS"] = len(lights)
     if lights:

@@ -24,7 +24,7 @@ COMPOSITING = ("extinction", "alpha_corrected", "alpha_first_order", "mip", "min
 #: and average look at every value, so skipping would change their result.
 _SKIPPABLE = ("extinction", "alpha_corrected", "alpha_first_order")
 #: Sampling options beyond the fixed step (render/preintegration.py, render/adaptive.py).
-FEATURES = ("preintegrated", "adaptive")
+FEATURES = ("preintegrated", "adaptive", "gradient_opacity")
 
 
 def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
@@ -51,6 +51,7 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
             if opts.skip_empty:
                 common.skip_empty(scene, volume, f)
             adaptive.sampling(scene, volume, opts, f, float(np.linalg.norm(hi - lo)))
+            common.gradient_opacity(scene, volume, opts, f)
             if common.shades(opts):
                 common.shading(scene, volume, opts, f)
             common.illumination(scene, volume, opts, f)

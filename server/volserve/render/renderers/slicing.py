@@ -28,6 +28,8 @@ if TYPE_CHECKING:
 
 DESCRIPTION = "3D texture slicing: view-aligned proxy polygons, post-classified, composited front to back by blending"
 COMPOSITING = ("extinction", "alpha_corrected", "alpha_first_order")
+#: Beyond the fixed slice spacing: the TF's gradient opacity (include/gradient_opacity.glsl).
+FEATURES = ("gradient_opacity",)
 
 
 def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
@@ -40,6 +42,7 @@ def plan(scene: "Scene", volume: VolumeMeta, request: FrameRequest) -> Plan:
     f.defines[f"COMPOSITING_{opts.compositing.upper()}"] = True
     if opts.skip_empty:
         common.skip_empty(scene, volume, f)
+    common.gradient_opacity(scene, volume, opts, f)
     if common.shades(opts):
         common.shading(scene, volume, opts, f)
     common.illumination(scene, volume, opts, f)
