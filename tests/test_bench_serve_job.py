@@ -19,7 +19,7 @@ from volserve.bench import serve as bench_serve
 pytestmark = [pytest.mark.e2e]
 
 PHASE_KEYS = {"phase", "repeat", "seconds", "updates", "frames", "frames_per_s", "latency_ms_p50", "latency_ms_p95",
-              "render_ms_p50", "frame_size"}
+              "render_ms_p50", "frame_size", "frame_pixels_p50", "lod_rung_p50"}
 
 
 def test_bench_serve_job_row(capsys, monkeypatch):

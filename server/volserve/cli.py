@@ -253,6 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default orbit,drag,fair)")
     b.add_argument("--job-params", default=None, metavar="JSON", help="bench serve job: jobs.submit fields over "
                    "the server's defaults, e.g. '{\"resolution\": 32}'")
+    b.add_argument("--server-limit", action="append", metavar="NAME=VALUE", help="bench serve: a --limit of the "
+                   "embedded server (repeatable), e.g. frame_time_target_ms=10000 (interactive frames at the scene's "
+                   "own quality)")
     b.add_argument("--still-size", type=int, default=2048, help="bench serve fair: edge of the looping stills")
     b.add_argument("--minutes", type=float, default=1.0, help="bench soak: how long the mixed clients run")
     b.add_argument("--messages", type=int, default=1000, help="bench fuzz: messages to send")

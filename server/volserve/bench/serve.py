@@ -17,8 +17,10 @@ Scenarios (``--scenario``, comma-separated; default ``orbit,drag,fair``; also ``
 * ``job`` — issue 7: one client orbits ``--dataset`` (default aneurism) at the page's 1024×821 with
   ``interacting: true`` for ``--seconds`` with no job, then with a ``tf_search`` job of the same volume
   running (server defaults, ``--job-params`` JSON over them), then cancels it; ``--repeat`` times and a
-  last phase without, alternating. Per phase frames/s, latency (as ``orbit``), ``render_ms``, the job's
-  evaluations and (embedded server) each process's niceness and CPU seconds.
+  last phase without, alternating. Per phase frames/s, latency (as ``orbit``), ``render_ms``, frame pixels
+  and quality rung (the frame-time target coarsens frames under load; ``--server-limit
+  frame_time_target_ms=10000`` keeps the scene's own interactive quality), the job's evaluations and
+  (embedded server) each process's niceness and CPU seconds.
 * ``fair`` — issue 12 hole 5: three clients loop ``scene.render`` stills (``--still-size``,
   default 2048) while a fourth orbits a 256² stream: the stream's frames/s and longest gap.
 
@@ -50,9 +52,10 @@ def _free_port() -> int:
 
 
 def _start_server(data_dir: str | None, engine: str | None = None,
-                  jobs: dict | None = None) -> tuple[subprocess.Popen, str]:
+                  jobs: dict | None = None, limits: list[str] = ()) -> tuple[subprocess.Popen, str]:
     """``volserve serve`` on a free port; ``engine``: ``--engine`` (tests: the fake engine); ``jobs``: the
-    config file's ``[jobs]`` table (``{"workers": 1}``: job workers run; their niceness stays the default)."""
+    config file's ``[jobs]`` table (``{"workers": 1}``: job workers run; their niceness stays the default);
+    ``limits``: ``NAME=VALUE`` strings passed as ``--limit``."""
     port = _free_port()
     state = tempfile.mkdtemp(prefix="volserve-bench-")
     cmd = [sys.executable, "-m", "volserve", "serve", "--host", "127.0.0.1", "--port", str(port), "--state-dir", state]
@@ -60,6 +63,8 @@ def _start_server(data_dir: str | None, engine: str | None = None,
         cmd += ["--data-dir", data_dir]
     if engine:
         cmd += ["--engine", engine]
+    for item in limits:
+        cmd += ["--limit", item]
     if jobs:
         config = Path(state) / "volserve.json"
         config.write_text(json.dumps({"jobs": jobs}))
@@ -393,6 +398,11 @@ async def _job(url: str, volume: dict, seconds: float, repeat: int, width: int =
                    "latency_ms_p50": round(statistics.median(latencies), 1) if latencies else None,
                    "latency_ms_p95": round(q[18], 1),
                    "render_ms_p50": _median([h.get("render_ms") for h in got_frames]),
+                   # the frame-time target (limits.frame_time_target_ms) coarsens frames under load: pixels
+                   # and the quality rung say what the frames/s cost
+                   "frame_pixels_p50": _median([(h.get("width") or 0) * (h.get("height") or 0) for h in got_frames]),
+                   "lod_rung_p50": _median([(h.get("lod") or {}).get("rung") for h in got_frames
+                                            if isinstance(h.get("lod"), dict)]),
                    "frame_size": [got_frames[-1].get("width"), got_frames[-1].get("height")] if got_frames else None}
             if procs1:
                 row["cpu_s"] = _cpu_delta(procs0, procs1)
@@ -439,7 +449,8 @@ async def _job(url: str, volume: dict, seconds: float, repeat: int, width: int =
         return _median(vals)
 
     summary = {ph: {"frames_per_s": med(ph, "frames_per_s"), "latency_ms_p50": med(ph, "latency_ms_p50"),
-                    "latency_ms_p95": med(ph, "latency_ms_p95"), "render_ms_p50": med(ph, "render_ms_p50")}
+                    "latency_ms_p95": med(ph, "latency_ms_p95"), "render_ms_p50": med(ph, "render_ms_p50"),
+                    "frame_pixels_p50": med(ph, "frame_pixels_p50"), "lod_rung_p50": med(ph, "lod_rung_p50")}
                for ph in ("without", "with_job")}
     summary["with_job"]["evaluations_per_s"] = med("with_job", "job", "evaluations_per_s")
     with_phases = [p for p in phases if p["phase"] == "with_job"]
@@ -511,7 +522,8 @@ def main(args) -> int:
     engine = getattr(args, "engine", None)
     if url is None:
         proc, url = _start_server(data_dir, None if engine in (None, "gl") else engine,
-                                  {"workers": 1} if "job" in scenarios else None)
+                                  {"workers": 1} if "job" in scenarios else None,
+                                  getattr(args, "server_limit", None) or ())
     rows = []
     try:
         for scenario in scenarios:
@@ -530,6 +542,7 @@ def main(args) -> int:
                 rows.append(asyncio.run(_job(url, drag_volume, args.seconds, max(1, int(getattr(args, "repeat", 3))),
                                              job_params=job_params, server_pid=proc.pid if proc else None)))
                 rows[-1]["engine"] = engine or "gl"
+                rows[-1]["server_limits"] = list(getattr(args, "server_limit", None) or ()) if proc else None
             else:
                 raise SystemExit(f"bench serve: unknown scenario {scenario!r} (orbit, drag, fair, stages, job)")
             row = rows[-1]
@@ -552,11 +565,13 @@ def _describe(row: dict) -> str:
             m = row["medians"][ph]
             lines.append(f"  {ph:8s} {m['frames_per_s']} frames/s, latency p50 {m['latency_ms_p50']} ms "
                          f"p95 {m['latency_ms_p95']} ms, render_ms {m['render_ms_p50']}"
+                         + f", {m['frame_pixels_p50']} pixels (rung {m['lod_rung_p50']})"
                          + (f", job {m['evaluations_per_s']} evaluations/s" if ph == "with_job" else ""))
         for p in row["phases"]:
             j = p.get("job") or {}
             lines.append(f"    {p['phase']:8s} #{p['repeat']}: {p['frames_per_s']} frames/s, p50 {p['latency_ms_p50']} ms, "
-                         f"p95 {p['latency_ms_p95']} ms, render_ms {p['render_ms_p50']}, cpu_s {p.get('cpu_s')}"
+                         f"p95 {p['latency_ms_p95']} ms, render_ms {p['render_ms_p50']}, {p['frame_pixels_p50']} pixels, "
+                         f"cpu_s {p.get('cpu_s')}"
                          + (f", job {j['evaluations']} evaluations, ended {j['end_state']}" if j else ""))
         lines.append(f"  job evaluations {row['job_evaluations']}, cancelled {row['jobs_cancelled']}/{row['repeat']}")
         return "\n".join(lines)
