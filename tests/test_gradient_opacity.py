@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 
 import numpy as np
@@ -12,6 +13,7 @@ from volserve.render.plan import VolumeMeta, make_plan
 from volserve.render.reference import error_metrics, render_reference
 from volserve.render.scene import Scene, SceneError
 from volserve.tf import GradientOpacity, TFError, TransferFunction
+from volserve.tf.files import export_tf, import_tf
 from volserve.volume import Volume
 
 W = H = 48
@@ -219,3 +221,62 @@ def test_phong_without_shadows_is_fine():
     sc = Scene.from_json({"tf": flat_tf(200.0), "render": {"shading": True, "illumination": {"model": "phong_shadows"}}},
                          default_camera=ortho())
     assert sc.tf.gradient_active
+
+
+# -- files and tf.sample ------------------------------------------------------------------------------------
+
+VP = "1\n1\n0.9\n0.1\n0.2\n10\n4 0 0 255 0.5\n6 0 0 40 0.25 120 1\n8 0 0 0 0 255 1 1 1\n"
+
+
+def test_slicer_round_trip_keeps_the_curve_in_vtk_units():
+    spacing = (0.5, 0.5, 0.5)                        # VTK's per-voxel |gradient| = ours x 0.5
+    got = import_tf(VP, spacing=spacing)
+    assert got["tf"]["gradient_opacity"]["points"] == [[0.0, 0.0], [80.0, 0.25], [240.0, 1.0]]
+    out = export_tf(got["tf"], "slicer", spacing=spacing)
+    assert out["text"].splitlines()[7] == "6 0 0 40 0.25 120 1"
+    back = import_tf(out["text"], spacing=spacing)
+    assert back["tf"] == got["tf"]
+    # The volserve format keeps it exactly; ParaView's has no such curve and says so.
+    assert import_tf(export_tf(got["tf"], "volserve")["text"])["tf"] == got["tf"]
+    pv = export_tf(got["tf"], "paraview")
+    assert "gradient" not in pv["text"].lower() and any("left out" in n for n in pv["notes"])
+    assert "notes" not in export_tf(flat_tf(1.0, None), "paraview")
+
+
+def test_slicer_curve_outside_its_range_names_line_8():
+    with pytest.raises(TFError) as e:
+        import_tf(VP.replace("6 0 0 40 0.25 120 1", "4 0 0 40 1.5"))
+    assert e.value.path == "/line/8"
+
+
+def test_sample_and_import_through_the_session(tmp_path):
+    (tmp_path / "data").mkdir()
+    tf = {**flat_tf(1.0, None), "domain": None, "gradient_opacity": {"points": [[0.0, 0.0], [0.05, 1.0]]}}
+
+    async def go(s):
+        vid = (await s.call("volume.open", {"synthetic": {"kind": "marschner_lobb"}}))["id"]
+        info = await s.call("volume.info", {"id": vid})
+        sample = await s.call("tf.sample", {"tf": tf, "volume": vid, "n": 64})
+        plain = await s.call("tf.sample", {"tf": flat_tf(1.0, None), "n": 300})
+        imported = await s.call("tf.import", {"text": VP, "volume": vid})
+        exported = await s.call("tf.export", {"tf": imported["tf"], "format": "slicer", "volume": vid})
+        return info, sample, plain, imported, exported
+    info, sample, plain, imported, exported = asyncio.run(_in_session(tmp_path, go))
+    grad = info["gradient"]
+    assert 0 < grad["p50"] <= grad["p99"] <= grad["max"] and grad["unit"] == "data units per world length"
+    curve = sample["gradient_opacity"]
+    assert curve["enabled"] and curve["volume"] == grad and len(curve["values"]) == 64
+    assert curve["domain"] == [0.0, pytest.approx(1.25 * grad["p99"])]
+    want = GradientOpacity(((0.0, 0.0), (0.05, 1.0))).factor(curve["values"])
+    np.testing.assert_allclose(curve["factor"], want, atol=1e-6)
+    # Without a curve: factor 1 over [0, 1], at most 256 samples.
+    assert plain["gradient_opacity"]["factor"] == [1.0] * 256 and not plain["gradient_opacity"]["enabled"]
+    unit = float(np.mean(info["spacing"]))
+    assert imported["tf"]["gradient_opacity"]["points"][1] == [pytest.approx(40 / unit), 0.25]
+    assert exported["text"].splitlines()[7] == "6 0 0 40 0.25 120 1"
+
+
+async def _in_session(tmp_path, fn):
+    from session_helpers import open_session
+    async with open_session(tmp_path / "data", tmp_path / "state") as s:
+        return await fn(s)

@@ -81,10 +81,19 @@ def test_slicer_vp_errors_name_the_line(tmp_path):
     assert "9 lines" in e.value.message
 
 
-def test_slicer_gradient_opacity_is_reported_not_silently_dropped():
+def test_slicer_gradient_opacity_becomes_the_tfs_second_curve():
     text = VP.replace("4 0 1 255 1", "4 0 0 90 1")
     got = import_tf(text)
-    assert any("gradient opacity (0, 0), (90, 1) is not applied" in n for n in got["notes"])
+    assert got["tf"]["gradient_opacity"] == {"points": [[0.0, 0.0], [90.0, 1.0]], "enabled": True}
+    assert any("taken as per world length" in n for n in got["notes"])
+    # VTK measures |gradient| per mean voxel spacing: with the volume's spacing it is converted.
+    got = import_tf(text, spacing=(0.5, 0.5, 2.0))
+    assert got["tf"]["gradient_opacity"]["points"] == [[0.0, 0.0], [90.0, 1.0]]
+    assert any("mean spacing 1" in n for n in got["notes"])
+    got = import_tf(text, spacing=(0.5, 0.5, 0.5))
+    assert got["tf"]["gradient_opacity"]["points"] == [[0.0, 0.0], [180.0, 1.0]]
+    # An all-ones row is no curve at all.
+    assert "gradient_opacity" not in import_tf(VP)["tf"]
 
 
 def test_paraview_rgb_preset_is_exact():

@@ -71,9 +71,22 @@ def _range_of(tf: dict[str, Any]) -> tuple[float, float]:
     return (min(xs), max(xs))
 
 
+def vtk_gradient_unit(spacing: tuple[float, float, float] | None) -> float:
+    """World lengths per VTK gradient unit: VTK (and so Slicer's .vp line 8) measures |∇v| in data units per
+    *mean voxel spacing* (vtkVolumeShaderComposer: the central difference divided by 2·spacing/mean spacing),
+    volserve per world length; without a volume, 1 (unit spacing)."""
+    if not spacing:
+        return 1.0
+    mean = float(np.mean([float(s) for s in spacing]))
+    return mean if mean > 0 and np.isfinite(mean) else 1.0
+
+
 def import_tf(text: str, fmt: str = "auto", value_range: tuple[float, float] | None = None,
-              rescale: bool | str = "auto", index: int = 0) -> dict[str, Any]:
+              rescale: bool | str = "auto", index: int = 0,
+              spacing: tuple[float, float, float] | None = None) -> dict[str, Any]:
     """``{format, name, tf, render, notes}`` of a TF file; ``tf`` is normalised, valid TF JSON.
+
+    ``spacing`` (the volume's) converts a Slicer gradient opacity from VTK's per-voxel units.
 
     Raises:
         TFError: the file cannot be read (``path`` into the file: ``/line/7``, ``/0/RGBPoints``).
@@ -115,8 +128,17 @@ def import_tf(text: str, fmt: str = "auto", value_range: tuple[float, float] | N
         render = {"compositing": "extinction", **got["render"]}
         notes = got["notes"]
         if got["gradient_opacity"] is not None:
-            rows = ", ".join(f"({g['g']:g}, {g['a']:g})" for g in got["gradient_opacity"])
-            notes.append(f"its gradient opacity {rows} is not applied: volserve's TFs have no gradient-opacity curve yet")
+            unit = vtk_gradient_unit(spacing)
+            rows = got["gradient_opacity"]
+            try:
+                tf = TransferFunction.from_json(
+                    {**tf, "gradient_opacity": {"points": [[r["g"] / unit, r["a"]] for r in rows]}}).to_json()
+            except TFError as e:
+                raise TFError(f"line 8 (gradient opacity): {e.message}", "/line/8") from None
+            notes.append(f"gradient opacity |gradient| divided by the volume's mean spacing {unit:g} (VTK measures it "
+                         "per voxel, volserve per world length)" if spacing else
+                         "gradient opacity |gradient| taken as per world length (VTK measures it per voxel: "
+                         "give volume to convert by its spacing)")
         name = "Slicer preset"
         if value_range is not None and _overlap(_range_of(tf), tuple(value_range)) < 0.05:
             notes.append(f"its values [{_range_of(tf)[0]:g}, {_range_of(tf)[1]:g}] hardly overlap the volume's "
@@ -158,8 +180,12 @@ def control_points(tf: TransferFunction, max_points: int = MAX_POINTS,
 
 
 def export_tf(tf_json: dict[str, Any], fmt: str, value_range: tuple[float, float] | None = None,
-              render: dict[str, Any] | None = None, name: str = "volserve") -> dict[str, Any]:
-    """``{text, filename, media_type, points}`` of a TF written as ``fmt``.
+              render: dict[str, Any] | None = None, name: str = "volserve",
+              spacing: tuple[float, float, float] | None = None) -> dict[str, Any]:
+    """``{text, filename, media_type, points, notes?}`` of a TF written as ``fmt``.
+
+    Slicer's line 8 gets the gradient opacity in VTK's per-voxel units (``spacing``: the volume's);
+    ParaView presets have no such curve (a note says it was left out).
 
     Raises:
         TFError: a bad TF (path relative to it), or a TF without domain and no value range
@@ -182,10 +208,21 @@ def export_tf(tf_json: dict[str, Any], fmt: str, value_range: tuple[float, float
                           "/domain")
         tf = tf.resolved(tuple(value_range))  # type: ignore[arg-type]
     points = control_points(tf)
+    notes: list[str] = []
+    go = tf.gradient_opacity if tf.gradient_active else None
     if fmt == "paraview":
         text = write_paraview(points, name)
+        if go is not None:
+            notes.append("ParaView presets have no gradient-opacity curve: it was left out")
     elif fmt == "slicer":
-        text = write_vp(points, render)
+        unit = vtk_gradient_unit(spacing)
+        rows = [{"g": g * unit, "a": f} for g, f in go.points] if go is not None else None
+        text = write_vp(points, render, rows)
+        if go is not None and not spacing:
+            notes.append("gradient magnitudes written per world length (VTK reads them per voxel: give volume to convert)")
     else:
         raise TFError(f"unknown format {fmt!r}; expected one of {list(FORMATS)}", "/format")
-    return {"text": text, "filename": safe + EXTENSIONS[fmt], "media_type": MEDIA_TYPES[fmt], "points": len(points)}
+    out = {"text": text, "filename": safe + EXTENSIONS[fmt], "media_type": MEDIA_TYPES[fmt], "points": len(points)}
+    if notes:
+        out["notes"] = notes
+    return out

@@ -39,6 +39,40 @@ def histogram_json(volume: Volume, counts: np.ndarray) -> dict:
             "log": np.round(np.log10(1.0 + np.asarray(counts, dtype=np.float64)), 5).tolist()}
 
 
+#: Voxels gradient_stats looks at, at most (a strided subset beyond): ~0.1 s for any volume.
+GRADIENT_SAMPLES = 1 << 21
+
+
+def gradient_stats(volume: Volume) -> dict:
+    """``volume.info`` gradient: |∇v| in data units per world length (the unit gradient opacity uses,
+    tf/model.py), by central differences at voxels one voxel inside the faces, over a strided subset
+    of at most :data:`GRADIENT_SAMPLES` voxels: ``{p50, p99, max, samples, unit}``. An axis with fewer
+    than three voxels contributes no component (the renderers' edge clamp makes it ~0)."""
+    d = volume.data
+    step = 1
+    inner = [max(n - 2, 1) for n in d.shape]
+    total = int(np.prod(inner, dtype=np.int64))
+    if total > GRADIENT_SAMPLES:
+        step = int(np.ceil((total / GRADIENT_SAMPLES) ** (1.0 / 3.0)))
+    core = tuple(slice(1, -1, step) if n >= 3 else slice(0, 1) for n in d.shape)
+    shape = d[core].shape
+    mag2 = np.zeros(shape, np.float64)
+    spacing_zyx = (volume.spacing[2], volume.spacing[1], volume.spacing[0])
+    for axis, n in enumerate(d.shape):
+        if n < 3:
+            continue
+        hi, lo = list(core), list(core)
+        hi[axis], lo[axis] = slice(2, None, step), slice(0, -2, step)
+        g = (d[tuple(hi)].astype(np.float64) - d[tuple(lo)]) / (2.0 * spacing_zyx[axis])
+        mag2 += g * g
+    mag = np.sqrt(mag2).ravel()
+    if not mag.size:
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0, "samples": 0, "unit": "data units per world length"}
+    p50, p99 = np.percentile(mag, [50, 99])
+    return {"p50": float(p50), "p99": float(p99), "max": float(mag.max()), "samples": int(mag.size),
+            "unit": "data units per world length"}
+
+
 def describe_volume(volume: Volume, counts: np.ndarray | None = None) -> dict:
     """``{info, extent, nbytes, default_tf}`` of a loaded volume; one histogram serves info and TF.
 
@@ -47,7 +81,8 @@ def describe_volume(volume: Volume, counts: np.ndarray | None = None) -> dict:
     """
     counts = histogram_counts(volume) if counts is None else counts
     modality = classify(volume.value_range, counts, volume.source)  # HU or not: which presets fit (tf/modality.py)
-    return {"info": {**volume.describe(), "histogram": histogram_json(volume, counts), "modality": modality},
+    return {"info": {**volume.describe(), "histogram": histogram_json(volume, counts), "modality": modality,
+                     "gradient": gradient_stats(volume)},
             "extent": [float(e) for e in volume.extent],
             "nbytes": volume.nbytes,
             "default_tf": auto_tf_from_histogram(counts, volume.value_range)}

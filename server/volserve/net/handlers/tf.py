@@ -73,8 +73,36 @@ async def tf_sample(session: Session, params: dict) -> dict:
     # Round only what rounding cannot overflow: np.round(1e308, 6) is inf (found by bench fuzz).
     with np.errstate(all="ignore"):
         shown = np.where(np.abs(values) < 1e290, np.round(values, SAMPLE_DECIMALS), values)
+    gradient = None
+    if "volume" in params:
+        gradient = session.volume(params["volume"], "/params/volume").loaded.info.get("gradient")
     return {"domain": [lo, hi], "n": n, "values": shown.tolist(),
-            "color": rgba[:, :3].tolist(), "opacity": rgba[:, 3].tolist()}
+            "color": rgba[:, :3].tolist(), "opacity": rgba[:, 3].tolist(),
+            "gradient_opacity": gradient_curve(tf, min(n, GRADIENT_SAMPLES), gradient)}
+
+
+#: Samples of the gradient-opacity curve in tf.sample at most (an editor's small second plot).
+GRADIENT_SAMPLES = 256
+
+
+def gradient_curve(tf: TransferFunction, n: int, volume_gradient: dict | None) -> dict:
+    """tf.sample's ``gradient_opacity``: the factor at ``n`` magnitudes over [0, hi], hi covering the
+    volume's gradients (1.25 × their 99th percentile) and the curve's last point; factor 1 without a curve."""
+    go = tf.gradient_opacity
+    hi = 0.0
+    if volume_gradient:
+        hi = 1.25 * float(volume_gradient.get("p99") or volume_gradient.get("max") or 0.0)
+    if go is not None:
+        hi = max(hi, 1.05 * go.points[-1][0])
+    if not (hi > 0 and math.isfinite(hi)):
+        hi = 1.0
+    g = np.linspace(0.0, hi, n)
+    factor = go.factor(g) if go is not None and go.enabled else np.ones(n)
+    out = {"domain": [0.0, hi], "values": [float(f"{v:.7g}") for v in g],   # significant digits: any data scale
+           "factor": np.round(factor, SAMPLE_DECIMALS).tolist(), "enabled": tf.gradient_active}
+    if volume_gradient:
+        out["volume"] = volume_gradient
+    return out
 
 
 @method("tf.thumbnail", params="scene.json#/$defs/thumbnail_params", result="scene.json#/$defs/thumbnail_result",
@@ -114,13 +142,21 @@ def _value_range(session: Session, params: dict) -> tuple[float, float] | None:
     return (float(lo), float(hi))
 
 
+def _spacing(session: Session, params: dict) -> tuple[float, float, float] | None:
+    """The volume's spacing: Slicer files measure gradient magnitudes per voxel (tf/files.py: vtk_gradient_unit)."""
+    if "volume" not in params:
+        return None
+    sp = session.volume(params["volume"], "/params/volume").loaded.info.get("spacing")
+    return tuple(float(s) for s in sp) if sp else None  # type: ignore[return-value]
+
+
 @method("tf.import", params="scene.json#/$defs/import_params", result="scene.json#/$defs/import_result")
 async def tf_import(session: Session, params: dict) -> dict:
     """A TF file's text (volserve, ParaView preset JSON, Slicer .vp) as TF JSON plus the render options it sets."""
     value_range = _value_range(session, params)
     try:
         return import_tf(params["text"], params.get("format", "auto"), value_range,
-                         params.get("rescale", "auto"), int(params.get("index", 0)))
+                         params.get("rescale", "auto"), int(params.get("index", 0)), _spacing(session, params))
     except TFError as e:
         where = f" (at {e.path} of the file)" if e.path.startswith("/line") else ""
         field = "/params/format" if e.path == "/format" else "/params/index" if e.path == "/index" else "/params/text"
@@ -133,7 +169,7 @@ async def tf_export(session: Session, params: dict) -> dict:
     value_range = _value_range(session, params)
     try:
         return export_tf(params["tf"], params["format"], value_range, params.get("render"),
-                         params.get("name", "volserve"))
+                         params.get("name", "volserve"), _spacing(session, params))
     except TFError as e:
         raise InvalidParams(f"/params/tf{e.path}: {e.message}", path=f"/params/tf{e.path}", reason="tf") from None
 
