@@ -522,7 +522,9 @@ def main(args) -> int:
     engine = getattr(args, "engine", None)
     if url is None:
         proc, url = _start_server(data_dir, None if engine in (None, "gl") else engine,
-                                  {"workers": 1} if "job" in scenarios else None,
+                                  # tests lower the niceness (a loaded machine starves nice 10 for seconds)
+                                  {"workers": 1, **(getattr(args, "jobs_config", None) or {})}
+                                  if "job" in scenarios else None,
                                   getattr(args, "server_limit", None) or ())
     rows = []
     try:
@@ -542,6 +544,7 @@ def main(args) -> int:
                 rows.append(asyncio.run(_job(url, drag_volume, args.seconds, max(1, int(getattr(args, "repeat", 3))),
                                              job_params=job_params, server_pid=proc.pid if proc else None)))
                 rows[-1]["engine"] = engine or "gl"
+                rows[-1]["jobs_config"] = {"workers": 1, **(getattr(args, "jobs_config", None) or {})} if proc else None
                 rows[-1]["server_limits"] = list(getattr(args, "server_limit", None) or ()) if proc else None
             else:
                 raise SystemExit(f"bench serve: unknown scenario {scenario!r} (orbit, drag, fair, stages, job)")
