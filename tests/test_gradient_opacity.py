@@ -263,7 +263,7 @@ def test_sample_and_import_through_the_session(tmp_path):
         return info, sample, plain, imported, exported
     info, sample, plain, imported, exported = asyncio.run(_in_session(tmp_path, go))
     grad = info["gradient"]
-    assert 0 < grad["p50"] <= grad["p99"] <= grad["max"] and grad["unit"] == "data units per world length"
+    assert 0 < grad["p50"] <= grad["p90"] <= grad["p99"] <= grad["max"] and grad["unit"] == "data units per world length"
     curve = sample["gradient_opacity"]
     assert curve["enabled"] and curve["volume"] == grad and len(curve["values"]) == 64
     assert curve["domain"] == [0.0, pytest.approx(1.25 * grad["p99"])]

@@ -92,6 +92,7 @@ class App {
       canvas: $('tf-canvas'), mode: $('tf-mode'), color: $('tf-color'), colormap: $('tf-colormap'),
       basisBox: $('tf-basis'), basisSliders: $('tf-basis-sliders'), pointBox: $('tf-points'),
       opacityScale: $('tf-opacity-scale'), readout: $('tf-readout'),
+      gradient: { canvas: $('go-canvas'), enabled: $('go-enabled'), readout: $('go-readout') },
     }, {
       onChange: (tf, opts) => this._tfEdited(tf, opts),
       sample: (tf, n) => this.session.sampleTf(tf, n),
@@ -581,6 +582,10 @@ class App {
     const scene = this.session.scene;
     if (!scene) return;
     if (patch.lights && !this.scheduler.waiting('lights')) this.lights.setLights(scene.lights);
+    if (patch.tf && !this.scheduler.waiting('tf') && scene.tf) {   // e.g. a gradient opacity the renderer refuses
+      this.tf = clone(scene.tf);
+      this.tfEditor.setTF(this.tf);
+    }
     if (patch.render && !this.scheduler.waiting('render')) {
       this.render = clone(scene.render);
       this._showRender();

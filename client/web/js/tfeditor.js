@@ -3,6 +3,7 @@
 // with a colormap. The curve shown is the server's tf.sample of the TF being edited: the page
 // evaluates no basis function and holds no colormap. Emits the protocol's tf JSON through onChange.
 
+import { GradientOpacityEditor } from './gradientopacity.js';
 import { TfSampler } from './tfsample.js';
 
 const HIT_RADIUS = 8; // CSS px around a control point that grabs it
@@ -36,10 +37,12 @@ export class TFEditor {
   /**
    * @param {{canvas: HTMLCanvasElement, mode: HTMLSelectElement, color: HTMLInputElement,
    *          colormap: HTMLSelectElement, basisBox: HTMLElement, basisSliders: HTMLElement, pointBox: HTMLElement,
-   *          opacityScale: HTMLInputElement, readout: HTMLElement}} els
+   *          opacityScale: HTMLInputElement, readout: HTMLElement,
+   *          gradient?: {canvas: HTMLCanvasElement, enabled: HTMLInputElement, readout: HTMLElement}} els
+   *   gradient: the elements of the gradient-opacity curve's editor (gradientopacity.js)
    * @param {{onChange: (tf: object, opts: {interacting: boolean}) => void,
    *          sample: (tf: object, n: number) => Promise<object>, onError: (e: Error) => void}} deps
-   *   sample is tf.sample: {domain, n, values, color, opacity}
+   *   sample is tf.sample: {domain, n, values, color, opacity, gradient_opacity}
    */
   constructor(els, { onChange, sample, onError }) {
     this.els = els;
@@ -60,6 +63,8 @@ export class TFEditor {
     this.selected = -1;
     this.drag = null;
     this.hasTf = false;
+    // The second curve (tf.gradient_opacity): its edits go out with the TF.
+    this.gradient = els.gradient ? new GradientOpacityEditor(els.gradient, { onChange: (i) => this._emit(i) }) : null;
     this._bind();
   }
 
@@ -106,6 +111,7 @@ export class TFEditor {
       this._ensureOption(this.els.mode, this.mode);
       this.basis = JSON.parse(JSON.stringify(tf.basis));
     }
+    if (this.gradient) this.gradient.setJSON(tf.gradient_opacity || null);
     this.hasTf = true;
     this.selected = -1;
     this._syncControls();
@@ -115,6 +121,8 @@ export class TFEditor {
   /** The protocol's tf JSON for the current state. */
   getTF() {
     const base = { domain: [...this.domain], opacity_scale: this.opacityScale };
+    const go = this.gradient && this.gradient.getJSON();
+    if (go) base.gradient_opacity = go;
     if (this.mode === 'points') {
       return { ...base, points: this.points.map((p) => ({ x: round(p.x), rgba: p.rgba.map(round) })) };
     }
@@ -140,6 +148,7 @@ export class TFEditor {
   _sampled(res, tf) {
     if (!res || !Array.isArray(res.values) || !Array.isArray(res.opacity) || !Array.isArray(res.color)) return;
     this.curve = { ...res, tf };
+    if (this.gradient) this.gradient.setCurve(res.gradient_opacity);
     if (!(Array.isArray(tf.domain) && tf.domain.length === 2) && Array.isArray(res.domain)) this.domain = res.domain.map(Number);
     this.draw();
   }

@@ -46,7 +46,7 @@ GRADIENT_SAMPLES = 1 << 21
 def gradient_stats(volume: Volume) -> dict:
     """``volume.info`` gradient: |∇v| in data units per world length (the unit gradient opacity uses,
     tf/model.py), by central differences at voxels one voxel inside the faces, over a strided subset
-    of at most :data:`GRADIENT_SAMPLES` voxels: ``{p50, p99, max, samples, unit}``. An axis with fewer
+    of at most :data:`GRADIENT_SAMPLES` voxels: ``{p50, p90, p99, max, samples, unit}``. An axis with fewer
     than three voxels contributes no component (the renderers' edge clamp makes it ~0)."""
     d = volume.data
     step = 1
@@ -67,9 +67,9 @@ def gradient_stats(volume: Volume) -> dict:
         mag2 += g * g
     mag = np.sqrt(mag2).ravel()
     if not mag.size:
-        return {"p50": 0.0, "p99": 0.0, "max": 0.0, "samples": 0, "unit": "data units per world length"}
-    p50, p99 = np.percentile(mag, [50, 99])
-    return {"p50": float(p50), "p99": float(p99), "max": float(mag.max()), "samples": int(mag.size),
+        return {"p50": 0.0, "p90": 0.0, "p99": 0.0, "max": 0.0, "samples": 0, "unit": "data units per world length"}
+    p50, p90, p99 = np.percentile(mag, [50, 90, 99])
+    return {"p50": float(p50), "p90": float(p90), "p99": float(p99), "max": float(mag.max()), "samples": int(mag.size),
             "unit": "data units per world length"}
 
 
