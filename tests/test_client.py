@@ -99,6 +99,15 @@ def test_tf_sample_is_the_servers_tf(server):
             with pytest.raises(InvalidParams) as e:
                 await c.tf_sample(ramp, n=1)
             assert e.value.path == "/params/n"
+            # The second curve: factor 1 without one; the TF's gradient opacity, scene.update takes it.
+            assert not s.gradient_enabled and (s.gradient_factor == 1).all()
+            go = {**ramp, "gradient_opacity": {"points": [[0, 0], [10, 1]]}}
+            g = await c.tf_sample(go, volume=vol, n=17)
+            assert g.gradient_enabled and g.gradient_domain[0] == 0.0 and g.gradient_factor[0] == 0.0
+            np.testing.assert_allclose(g.gradient_factor, np.clip(g.gradient_values / 10, 0, 1), atol=1e-6)
+            sc = await c.create_scene(vol)
+            await c.update_scene(sc, tf=go)
+            assert (await c.get_scene(sc)).scene["tf"]["gradient_opacity"]["points"] == [[0.0, 0.0], [10.0, 1.0]]
     run(go())
 
 

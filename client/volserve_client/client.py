@@ -188,13 +188,19 @@ class Preset:
 class TfSample:
     """``tf.sample``: the TF evaluated at ``n`` data values across ``domain`` (for drawing its curve).
 
-    ``opacity`` is per reference step (one voxel), as the renderer uses it.
+    ``opacity`` is per reference step (one voxel), as the renderer uses it. ``gradient_*`` is the
+    TF's gradient-opacity curve (factor on tau by |grad v|, data units per world length; factor 1
+    without one), ``gradient_enabled`` whether renderers apply it.
     """
 
     domain: tuple[float, float]
     values: np.ndarray        # (n,) data values
     color: np.ndarray         # (n, 3) linear RGB in [0, 1]
     opacity: np.ndarray       # (n,)
+    gradient_domain: tuple[float, float] | None = None
+    gradient_values: np.ndarray | None = None   # (m,) gradient magnitudes
+    gradient_factor: np.ndarray | None = None   # (m,) in [0, 1]
+    gradient_enabled: bool = False
 
     @property
     def n(self) -> int:
@@ -202,9 +208,13 @@ class TfSample:
 
     @classmethod
     def from_json(cls, d: dict) -> "TfSample":
+        g = d.get("gradient_opacity") or {}
         return cls((float(d["domain"][0]), float(d["domain"][1])), np.asarray(d["values"], dtype=np.float64),
                    np.asarray(d["color"], dtype=np.float32).reshape(-1, 3),
-                   np.asarray(d["opacity"], dtype=np.float32))
+                   np.asarray(d["opacity"], dtype=np.float32),
+                   (float(g["domain"][0]), float(g["domain"][1])) if g else None,
+                   np.asarray(g["values"], dtype=np.float64) if g else None,
+                   np.asarray(g["factor"], dtype=np.float32) if g else None, bool(g.get("enabled", False)))
 
 
 @dataclass(frozen=True)
