@@ -107,11 +107,13 @@ class EmptySpaceMap(Node):
 
 
 def gradient_field_scale(value_range: tuple[float, float], spacing: tuple[float, float, float]) -> float:
-    """What the GradientField texture is divided by: (max − min) / smallest spacing, a bound on every
-    component of a voxel central or one-sided difference (compute/fields.py: gradient_field), so
-    texel × this is data units per world length."""
+    """What the GradientField texture is divided by, so texel × this is data units per world length:
+    B / 2^15 with B = (max − min) / smallest spacing, a bound on every component of a voxel central or
+    one-sided difference (compute/fields.py: gradient_field). Stored values stay below 2^15 < 65504
+    (half float's largest), and small gradients sit 2^15 higher above half float's subnormal range
+    (6.1e-5) than dividing by the peak would put them, so fewer round to zero."""
     width = float(value_range[1]) - float(value_range[0])
-    bound = width / float(min(spacing))
+    bound = width / float(min(spacing)) / 32768.0
     return bound if bound > 0 and np.isfinite(bound) else 1.0
 
 
@@ -127,7 +129,7 @@ class GradientField(Node):
 
         from ..compute.fields import gradient_field
         volume = ctx.volume(self.volume)
-        # Scale into [-1, 1] so half floats (11-bit mantissa, max 65504) hold 16-bit data on fine
+        # Scale into [-2^15, 2^15] so half floats (11-bit mantissa, max 65504) hold 16-bit data on fine
         # spacings too, at half the memory; by a bound planners know (gradient opacity needs the length).
         g = gradient_field(volume.data, volume.spacing)
         g = np.ascontiguousarray(g / gradient_field_scale(volume.value_range, volume.spacing), dtype=np.float16)
