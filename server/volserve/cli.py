@@ -244,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--step", type=float, default=1.0, help="bench splat: render.step of every renderer")
     b.add_argument("--ert", type=float, default=0.002, help="bench splat: render.ert (termination, culling)")
     b.add_argument("--shading", action="store_true", help="bench splat: shaded samples")
-    b.add_argument("--parts", default=None, help="bench light: comma-separated sat,terms,frames (default all); "
+    b.add_argument("--parts", default=None, help="bench light: comma-separated sat,terms,frames,frame_error "
+                   "(default all; pair on request); "
                    "bench search: rate,searches,accuracy,phantoms")
     b.add_argument("--sat-sizes", default=None, help="bench light: SAT grid edges (default 64,128,192,256,512)")
     b.add_argument("--points", type=int, default=400, help="bench light: cache points compared with the dense reference")

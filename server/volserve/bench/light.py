@@ -17,6 +17,11 @@ Sections (rows carry ``section``):
 * ``frame`` — ray-cast frame time with ``phong`` and with ``extinction`` (AO + soft shadows, caches
   warm) for 1, 4 and 8 lights, alternating in one run; plus the frame right after a TF edit
   (everything rebuilt).
+* ``frame_error`` — whole lit colour frames (ray caster, 48², a 40³ ball over a floor) against the
+  float64 frame reference with every lighting term dense (light/frame_reference.py), covered-pixel
+  RMSE at sampled covered pixels, beside the same RMSE against the reference with one term
+  removed (what a shader that dropped the term would be away from the truth); cases in
+  :data:`FRAME_CASES`, each at cache scale 1 and 0.5. tests/test_light_frame.py asserts them.
 
 Errors are on the factors exp(−depth) at random cache points; times are medians of ``--repeat``.
 """
@@ -290,6 +295,191 @@ def pair(args, renderer, path: str = "docs/light-pair.png") -> None:
           "phong_first_frame_ms": times["phong"], "extinction_first_frame_ms": times["extinction"]}, args)
 
 
+# -- lit frames against the float64 frame reference ---------------------------------------------------
+
+#: The frame cases' TF: a faint white floor (v ≈ 0.25) and a red ball (v ≈ 1).
+FRAME_TF = {"points": [{"x": 0.0, "rgba": [1, 1, 1, 0]}, {"x": 0.15, "rgba": [1, 1, 1, 0.0]},
+                       {"x": 0.3, "rgba": [0.9, 0.9, 0.8, 0.15]}, {"x": 0.6, "rgba": [0.9, 0.3, 0.2, 0.3]},
+                       {"x": 1.0, "rgba": [0.9, 0.3, 0.2, 0.5]}], "domain": [0, 1]}
+#: A large ambient coefficient, so that AO and bleeding move the frame as much as the lights do.
+FRAME_MATERIAL = {"ambient": 0.5, "diffuse": 0.7, "specular": 0.2}
+FRAME_SUN = {"type": "directional", "space": "world", "direction": [0.3, 0.2, -1], "shadows": True, "cone_angle": 3}
+#: Three kinds, three spaces: a world spot outside, a world point light inside the volume (between
+#: the ball and the floor), a camera-fixed directional light; all cast shadows.
+FRAME_LIGHTS = [
+    {"type": "spot", "space": "world", "position": [0.9, 0.6, 0.9], "direction": [-0.9, -0.6, -1.2], "spot_angle": 25,
+     "spot_falloff": 0.4, "shadows": True, "cone_angle": 2, "color": [1, 0.9, 0.8]},
+    {"type": "point", "space": "world", "position": [0.0, 0.05, -0.2], "shadows": True, "cone_angle": 4,
+     "intensity": 0.6, "color": [0.6, 0.7, 1.0]},
+    {"type": "directional", "space": "camera", "direction": [0.2, -0.3, -1], "shadows": True, "cone_angle": 3,
+     "intensity": 0.5}]
+FRAME_AREA = {"type": "area", "space": "world", "position": [0.5, -0.4, 1.4], "edge_u": [0.6, 0, 0],
+              "edge_v": [0, 0.4, 0.2], "shadows": True, "cone_angle": 2}
+#: The dense terms' resolution (AO directions, cone cross-section points, path step in D0): doubling
+#: every one changed the three-light extinction frame by 4e-4 covered RMSE (a 25th of its error).
+FRAME_LIT = {"directions": 32, "disk": 16, "step": 0.5}
+FRAME_SIZE = 48
+FRAME_PIXELS = 120
+
+
+def frame_volume(n: int = 40, direction=None):
+    """A smooth ball (v → 1, radius 0.3 at z = 0.25) over a floor slab (v → 0.25, |z + 0.55| < 0.15)
+    on [−1, 1]³; edges tanh profiles one voxel wide, so every sample has a gradient and the frame's
+    integrand is smooth (the reference converges at second order)."""
+    from ..volume import Volume
+    c = np.linspace(-1.0, 1.0, n)
+    z, y, x = c[:, None, None], c[None, :, None], c[None, None, :]
+    w = 2.0 / (n - 1)
+    floor = 0.25 * (1.0 - np.tanh((np.abs(z + 0.55) - 0.15) / w))
+    ball = 0.5 * (1.0 - np.tanh((np.sqrt(x ** 2 + (y - 0.05) ** 2 + (z - 0.25) ** 2) - 0.3) / w))
+    kw = {} if direction is None else {"direction": direction}
+    return Volume(np.maximum(floor * 0.5, ball).astype(np.float32), spacing=(w, w, w), name="ball_floor", **kw)
+
+
+def _no_shadow(lights, k):
+    return [{**lt, "shadows": False} if i == k else lt for i, lt in enumerate(lights)]
+
+
+def _spot_as_point(lights):
+    return [{k: v for k, v in lt.items() if k not in ("direction", "spot_angle", "spot_falloff")} | {"type": "point"}
+            if lt["type"] == "spot" else lt for lt in lights]
+
+
+def _area_as_point(lights):
+    return [{k: v for k, v in lt.items() if k not in ("edge_u", "edge_v")} | {"type": "point"}
+            if lt["type"] == "area" else lt for lt in lights]
+
+
+def _case(model, lights, ao=None, bleeding=False, orbit=False, rotated=False, without=(), volume="ball_floor",
+          pixels=FRAME_PIXELS):
+    ill = {"model": model}
+    if model == "extinction":
+        ill.update({"ao": {"radius": 4, **(ao or {})}, "bleeding": bleeding})
+    return {"ill": ill, "lights": lights, "orbit": orbit, "rotated": rotated, "without": dict(without),
+            "volume": volume, "pixels": pixels}
+
+
+def _ill(ill, **kw):
+    return {**ill, **kw}
+
+
+#: name → the scene and, per removed term, (illumination, lights) without it.
+FRAME_CASES = {
+    # (a) hard shadow rays, one directional light.
+    "phong_shadows_sun": _case("phong_shadows", [FRAME_SUN], without={
+        "shadow": (None, _no_shadow([FRAME_SUN], 0))}),
+    # (b) AO + one soft-shadow light.
+    "extinction_ao_sun": _case("extinction", [FRAME_SUN], without={
+        "ao": ("no_ao", [FRAME_SUN]), "shadow": (None, _no_shadow([FRAME_SUN], 0))}),
+    # (c) spot + inside point light + camera-fixed light, after an orbit (the camera light's cache must
+    # follow), volume axes rotated from world (beams and light positions go through the volume frame).
+    "phong_shadows_three": _case("phong_shadows", FRAME_LIGHTS, orbit=True, rotated=True, without={
+        "spot beam": (None, _spot_as_point(FRAME_LIGHTS)), "inside point's shadow": (None, _no_shadow(FRAME_LIGHTS, 1)),
+        "camera light's shadow": (None, _no_shadow(FRAME_LIGHTS, 2)), "stale camera light": ("stale", FRAME_LIGHTS)}),
+    "extinction_three": _case("extinction", FRAME_LIGHTS, orbit=True, rotated=True, without={
+        "spot beam": (None, _spot_as_point(FRAME_LIGHTS)), "inside point's shadow": (None, _no_shadow(FRAME_LIGHTS, 1)),
+        "camera light's shadow": (None, _no_shadow(FRAME_LIGHTS, 2)), "ao": ("no_ao", FRAME_LIGHTS)}),
+    # (d) colour bleeding, with an area light.
+    "extinction_bleeding_area": _case("extinction", [FRAME_AREA], bleeding=True, without={
+        "bleeding (plain AO)": ("no_bleeding", [FRAME_AREA]), "area cosine": (None, _area_as_point([FRAME_AREA])),
+        "shadow": (None, _no_shadow([FRAME_AREA], 0))}),
+    # (e) a homogeneous medium filling the box: no gradient anywhere, lit isotropically (LIGHT_MEDIUM).
+    "extinction_medium": _case("extinction", [FRAME_SUN], volume="fog", pixels=60, without={
+        "isotropic medium (unlit)": ("no_medium", [FRAME_SUN]), "ao": ("no_ao", [FRAME_SUN]),
+        "shadow": (None, _no_shadow([FRAME_SUN], 0))}),
+}
+#: The medium case's TF: grey fog of opacity 0.06 per reference step (optical depth 2.4 across the box).
+FOG_TF = {"points": [{"x": 0.0, "rgba": [0.8, 0.85, 0.9, 0.06]}, {"x": 2.0, "rgba": [0.8, 0.85, 0.9, 0.06]}],
+          "domain": [0.0, 2.0]}
+#: A rotation about z between the volume's axes and world (LPS).
+_ROTATED = ((0.0, -1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
+
+
+def frame_error_case(renderer, name: str, scales: tuple[float, ...] = (1.0, 0.5), *, size: int = FRAME_SIZE,
+                     pixels: int | None = None, lit: dict | None = None, without: bool = True) -> dict:
+    """One case of :data:`FRAME_CASES`: the GL frames' covered RMSE (one per cache scale in ``scales``)
+    against one converged float64 frame reference (light/frame_reference.py) at ``pixels`` covered pixels
+    (seeded), and the first frame's RMSE against the reference without each term.
+
+    The reference's ray step starts at 0.5 voxels and halves until it changes by less than a tenth of
+    the smallest error measured (render/reference.py ``converged_reference``, finest 1/8); the term-less
+    references use step 0.5 (their gaps are 10-100x the step's effect). Returns
+    {"case", "model", "image", "pixels", "gt_step", "gt_change", "converged", "by_scale": [{cache_scale,
+    cache_cells, rmse_covered, max_abs}], "without": {term: rmse_covered}, "seconds"}.
+    """
+    from dataclasses import replace
+
+    from ..light.geometry import cache_grid
+    from ..render.camera import framing_camera
+    from ..render.reference import COVERED_ALPHA, converged_reference, error_metrics, render_reference
+    from ..render.scene import Scene
+    t_start = time.perf_counter()
+    case = FRAME_CASES[name]
+    lit = lit or FRAME_LIT
+    pixels = pixels or case["pixels"]
+    if case["volume"] == "fog":
+        from ..volume.synthetic import make_synthetic
+        vol, tf = make_synthetic({"kind": "slab", "size": 40, "thickness": 3.0}), FOG_TF
+    else:
+        vol, tf = frame_volume(direction=_ROTATED if case["rotated"] else None), FRAME_TF
+    rot = np.asarray(vol.direction, dtype=np.float64)
+    # The camera looks down at the floor (volume frame), wherever the volume's axes point in world.
+    cam0 = replace(framing_camera(vol.extent, direction=tuple(rot @ np.array([0.2, -1.0, 0.6]))),
+                   up=tuple(float(c) for c in rot @ np.array([0.0, 1.0, 0.0])))
+    cam = cam0.orbit(35.0, 10.0) if case["orbit"] else cam0
+
+    def scene(ill, lights, camera=cam, cache_scale=scales[0]):
+        return Scene.from_json({"tf": tf, "lights": lights, "render": {
+            "jitter": False, "step": 0.5, "ert": 0.0, "material": FRAME_MATERIAL,
+            "illumination": {**ill, "cache_scale": cache_scale}}}, default_camera=camera)
+    frames = []
+    for scale in scales:
+        if case["orbit"]:   # the first view's caches first: what the orbit must rebuild (or keep)
+            renderer.render(scene(case["ill"], case["lights"], cam0, scale), vol, size, size)
+        frames.append(renderer.render(scene(case["ill"], case["lights"], cam, scale), vol, size, size))
+    covered = np.argwhere(frames[0][..., 3] > COVERED_ALPHA)[:, ::-1]
+    pix = covered[np.random.default_rng(7).choice(len(covered), min(pixels, len(covered)), replace=False)]
+    got = [f[pix[:, 1], pix[:, 0]] for f in frames]
+    sc = scene(case["ill"], case["lights"])
+    ref, info = converged_reference(sc, vol, size, size, images=got, pixels=pix, start=0.5, finest=0.125, lit=lit)
+    row = {"section": "frame_error", "case": name, "model": case["ill"]["model"], "image": f"{size}x{size}",
+           "pixels": len(pix), **info, "by_scale": [
+               {"cache_scale": s, "cache_cells": list(cache_grid(vol.dims, vol.spacing, s).cells),
+                "rmse_covered": error_metrics(g, ref)["rmse_covered"], "max_abs": error_metrics(g, ref)["max_abs"]}
+               for s, g in zip(scales, got)]}
+    if without:
+        out = {}
+        for term, (ill_kind, lights) in case["without"].items():
+            ill = dict(case["ill"])
+            term_lit = lit
+            if ill_kind == "no_ao":
+                ill["ao"] = {**ill["ao"], "enabled": False}
+            elif ill_kind == "no_medium":
+                term_lit = {**lit, "medium": False}
+            elif ill_kind == "no_bleeding":
+                ill["bleeding"] = False
+            elif ill_kind == "stale":
+                # The camera-fixed light where it was before the orbit: a cache that missed the move.
+                from ..render.lighting import camera_frame
+                _, right, up, fwd = camera_frame(cam0)
+                lights = [dict(lt) for lt in lights]
+                for lt in lights:
+                    if lt["space"] == "camera" and lt["type"] == "directional":
+                        v = np.asarray(lt["direction"], dtype=np.float64)
+                        lt.update(space="world", direction=[float(c) for c in v[0] * right + v[1] * up - v[2] * fwd])
+            r = render_reference(scene(ill, lights), vol, size, size, step=0.5, jitter="midpoint", pixels=pix,
+                                 lit=term_lit)
+            out[term] = error_metrics(got[0], r)["rmse_covered"]
+        row["without"] = out
+    row["seconds"] = time.perf_counter() - t_start
+    return row
+
+
+def bench_frame_error(args, renderer) -> None:
+    for name in FRAME_CASES:
+        emit(frame_error_case(renderer, name), args)
+
+
 def main(args) -> int:
     from ..compute.context import cl_context
     from ..render.renderer import Renderer
@@ -297,7 +487,7 @@ def main(args) -> int:
     info = renderer.ctx.info
     emit({"section": "machine", "gl": info["GL_RENDERER"], "cl": cl_context().device_info()["name"],
           "cl_fp64": cl_context().has_fp64}, args)
-    parts = set((args.parts or "sat,terms,frames").split(","))
+    parts = set((args.parts or "sat,terms,frames,frame_error").split(","))
     if "sat" in parts:
         bench_sat(args, renderer.ctx)
     if "terms" in parts:
@@ -306,4 +496,6 @@ def main(args) -> int:
         bench_frames(args, renderer)
     if "pair" in parts:
         pair(args, renderer)
+    if "frame_error" in parts:
+        bench_frame_error(args, renderer)
     return 0
