@@ -138,6 +138,27 @@ def test_interacting_false_asks_for_the_still_at_once():
     assert qualities(run(go)) == ["still", "interactive", "still"]
 
 
+def test_interacting_false_while_the_interactive_frame_renders_still_refines():
+    """The release comes while the drag's only interactive frame is rendering (not dirty, and
+    the last delivered frame was a still): the still must follow that frame, not be lost."""
+    async def go(rig: Rig):
+        stream, sent = rig.stream()
+        await rig.finish_all()
+        stream.ack(1)
+        stream.mark_dirty(interactive=True)            # one scroll step: its frame starts rendering
+        await settle()
+        assert len(rig.render.waiting) == 1
+        stream.request_still()                         # interacting: false, before it is delivered
+        await rig.finish_all()
+        for h in sent:
+            stream.ack(h["seq"])
+        await rig.finish_all()
+        rig.clock.advance(10 * STILL_DELAY)
+        await rig.finish_all()
+        return sent
+    assert qualities(run(go)) == ["still", "interactive", "still"]
+
+
 def test_slow_worker_keeps_interactive_frames_interactive_then_one_still():
     """A render slower than still_delay must not turn the pending drag frame into a still."""
     async def go(rig: Rig):

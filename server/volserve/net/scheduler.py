@@ -567,6 +567,10 @@ class FrameStream:
         self._cancel_still_timer()
         if self.dirty:
             self.want_interactive = False
+        elif self.rendering and self._rendering_interactive:
+            # The drag's interactive frame is still rendering: refine after it (the last frame
+            # delivered may be an older still, so the check below would see nothing to refine).
+            self._still_after_frame = True
         elif self._last_quality_interactive and self._still is None:
             self.dirty = True
             self.want_interactive = False
