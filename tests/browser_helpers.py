@@ -1,5 +1,6 @@
-"""Helpers for tests/test_browser.py: the server subprocess, headless Chromium, canvas
-signatures, URL-hash state and the protocol vectors."""
+"""Helpers for the browser tests (tests/test_*browser*.py, test_page_controls.py): the server
+subprocess, headless Chromium and its pages, canvas signatures, URL-hash state and the protocol
+vectors."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ import sys
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -132,6 +135,36 @@ def launch_chromium():
         pw.stop()
         raise
     return pw, browser
+
+
+@contextmanager
+def chromium() -> Iterator[Any]:
+    """Headless Chromium for a module's pages (``with chromium() as browser``)."""
+    pw, browser = launch_chromium()
+    try:
+        yield browser
+    finally:
+        browser.close()
+        pw.stop()
+
+
+@contextmanager
+def new_page(browser: Any, width: int, height: int, downloads: bool = False) -> Iterator[Any]:
+    """A page in its own context; ``page.console_errors`` collects console errors and page errors."""
+    context = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=downloads)
+    page = context.new_page()
+    page.console_errors = []
+    page.on("console", lambda m: m.type == "error" and page.console_errors.append(m.text))
+    page.on("pageerror", lambda e: page.console_errors.append(f"pageerror: {e}"))
+    try:
+        yield page
+    finally:
+        context.close()
+
+
+def shown_errors(page: Any) -> list[str]:
+    """The error messages the page shows the person."""
+    return page.locator("#messages .msg.error").all_inner_texts()
 
 
 def hash_for(state: dict) -> str:

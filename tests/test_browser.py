@@ -21,7 +21,8 @@ from browser_helpers import (
     canvas_mean_rgb,
     canvas_signature,
     hash_for,
-    launch_chromium,
+    chromium,
+    new_page,
     load_vectors,
     open_viewer,
     signature_difference,
@@ -42,21 +43,14 @@ def server(tmp_path_factory, datasets_dir):
 
 @pytest.fixture(scope="module")
 def browser():
-    pw, browser = launch_chromium()
-    yield browser
-    browser.close()
-    pw.stop()
+    with chromium() as browser:
+        yield browser
 
 
 @pytest.fixture()
 def page(browser):
-    context = browser.new_context(viewport={"width": 1200, "height": 760}, accept_downloads=True)
-    page = context.new_page()
-    page.console_errors = []  # type: ignore[attr-defined]
-    page.on("console", lambda m: m.type == "error" and page.console_errors.append(m.text))
-    page.on("pageerror", lambda e: page.console_errors.append(f"pageerror: {e}"))
-    yield page
-    context.close()
+    with new_page(browser, 1200, 760, downloads=True) as page:
+        yield page
 
 
 def _no_errors(page) -> None:

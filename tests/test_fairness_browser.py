@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from browser_helpers import ARTIFACTS, ServerProcess, hash_for, launch_chromium, open_viewer, wait_for_still
+from browser_helpers import ARTIFACTS, ServerProcess, hash_for, chromium, new_page, open_viewer, wait_for_still
 
 pytestmark = pytest.mark.browser
 
@@ -30,13 +30,8 @@ def server(tmp_path_factory, datasets_dir):
 
 @pytest.fixture(scope="module")
 def page():
-    pw, browser = launch_chromium()
-    context = browser.new_context(viewport={"width": 1400, "height": 900})
-    page = context.new_page()
-    yield page
-    context.close()
-    browser.close()
-    pw.stop()
+    with chromium() as browser, new_page(browser, 1400, 900) as page:
+        yield page
 
 
 def _frames(page) -> tuple[int, str | None, int | None]:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from browser_helpers import ARTIFACTS, ServerProcess, hash_for, launch_chromium, open_viewer, wait_for_still
+from browser_helpers import (ARTIFACTS, ServerProcess, chromium, hash_for, new_page, open_viewer, shown_errors,
+                             wait_for_still)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -20,19 +21,12 @@ def server(tmp_path_factory, datasets_dir):
 
 @pytest.fixture(scope="module")
 def browser():
-    pw, browser = launch_chromium()
-    yield browser
-    browser.close()
-    pw.stop()
+    with chromium() as browser:
+        yield browser
 
 
 def test_find_transfer_functions_panel(server, browser):
-    context = browser.new_context(viewport={"width": 1280, "height": 900})
-    page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
-    page.on("console", lambda m: m.type == "error" and errors.append(m.text))
-    try:
+    with new_page(browser, 1280, 900) as page:
         open_viewer(page, server.url + hash_for({"dataset": {"path": DATASET}}))
         wait_for_still(page)
         panel = page.locator("#jobs")
@@ -95,7 +89,5 @@ def test_find_transfer_functions_panel(server, browser):
         assert page.evaluate("volserve.jobsPanel.selected") == job_id
         assert page.locator("#job-list option").evaluate_all("os => os.map(o => o.value)").count(job_id) == 1
         assert page.locator(".job-card").count() == n
-        assert not errors, errors
-        assert page.locator("#messages .msg.error").all_inner_texts() == []
-    finally:
-        context.close()
+        assert not page.console_errors, page.console_errors
+        assert shown_errors(page) == []

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from browser_helpers import (ARTIFACTS, ServerProcess, canvas_signature, hash_for, launch_chromium, open_viewer,
+from browser_helpers import (ARTIFACTS, ServerProcess, canvas_signature, hash_for, chromium, new_page, open_viewer,
                              signature_difference, wait_for_still)
 
 pytestmark = pytest.mark.browser
@@ -22,16 +22,8 @@ def server(tmp_path_factory, datasets_dir):
 
 @pytest.fixture(scope="module")
 def page():
-    pw, browser = launch_chromium()
-    context = browser.new_context(viewport={"width": 1400, "height": 1000})
-    page = context.new_page()
-    page.console_errors = []  # type: ignore[attr-defined]
-    page.on("console", lambda m: m.type == "error" and page.console_errors.append(m.text))
-    page.on("pageerror", lambda e: page.console_errors.append(f"pageerror: {e}"))
-    yield page
-    context.close()
-    browser.close()
-    pw.stop()
+    with chromium() as browser, new_page(browser, 1400, 1000) as page:
+        yield page
 
 
 def test_illumination_panel_and_light_shadows(server, page):

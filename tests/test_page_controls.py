@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from browser_helpers import (ARTIFACTS, ServerProcess, canvas_signature, hash_for, launch_chromium, open_viewer,
+from browser_helpers import (ARTIFACTS, ServerProcess, canvas_signature, hash_for, chromium, new_page, open_viewer,
                              signature_difference, wait_for_still)
 
 pytestmark = pytest.mark.browser
@@ -23,21 +23,14 @@ def server(tmp_path_factory, datasets_dir):
 
 @pytest.fixture(scope="module")
 def browser():
-    pw, browser = launch_chromium()
-    yield browser
-    browser.close()
-    pw.stop()
+    with chromium() as browser:
+        yield browser
 
 
 @pytest.fixture()
 def page(browser):
-    context = browser.new_context(viewport={"width": 1400, "height": 900}, accept_downloads=True)
-    page = context.new_page()
-    page.console_errors = []  # type: ignore[attr-defined]
-    page.on("console", lambda m: m.type == "error" and page.console_errors.append(m.text))
-    page.on("pageerror", lambda e: page.console_errors.append(f"pageerror: {e}"))
-    yield page
-    context.close()
+    with new_page(browser, 1400, 900, downloads=True) as page:
+        yield page
 
 
 def _open(page, server, **state):

@@ -16,7 +16,7 @@ import nibabel
 import numpy as np
 import pytest
 
-from browser_helpers import ARTIFACTS, ServerProcess, hash_for, launch_chromium, open_viewer, wait_for_still
+from browser_helpers import ARTIFACTS, ServerProcess, hash_for, chromium, new_page, open_viewer, wait_for_still
 from test_orientation import RAS, TF, stored, write_dicom
 
 from volserve.render.camera import view_camera
@@ -57,21 +57,14 @@ def server(tmp_path_factory, data_dir):
 
 @pytest.fixture(scope="module")
 def browser():
-    pw, browser = launch_chromium()
-    yield browser
-    browser.close()
-    pw.stop()
+    with chromium() as browser:
+        yield browser
 
 
 @pytest.fixture()
 def page(browser):
-    context = browser.new_context(viewport={"width": 1400, "height": 900})
-    page = context.new_page()
-    page.console_errors = []  # type: ignore[attr-defined]
-    page.on("console", lambda m: m.type == "error" and page.console_errors.append(m.text))
-    page.on("pageerror", lambda e: page.console_errors.append(f"pageerror: {e}"))
-    yield page
-    context.close()
+    with new_page(browser, 1400, 900) as page:
+        yield page
 
 
 def no_errors(page) -> None:

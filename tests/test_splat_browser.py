@@ -18,7 +18,7 @@ import base64
 
 import pytest
 
-from browser_helpers import (ARTIFACTS, ServerProcess, canvas_signature, hash_for, launch_chromium, open_viewer,
+from browser_helpers import (ARTIFACTS, ServerProcess, canvas_signature, hash_for, chromium, new_page, open_viewer,
                              signature_difference, wait_for_still)
 
 pytestmark = pytest.mark.browser
@@ -38,18 +38,10 @@ def server(tmp_path_factory, datasets_dir):
 
 @pytest.fixture(scope="module")
 def page(server):
-    pw, browser = launch_chromium()
     # A small 3D view: progressive stills band by rows, and a splat pass costs per splat whatever
     # the band, so a still's time grows with its band count (see the module docstring).
-    context = browser.new_context(viewport={"width": 820, "height": 520})
-    page = context.new_page()
-    page.console_errors = []  # type: ignore[attr-defined]
-    page.on("console", lambda m: m.type == "error" and page.console_errors.append(m.text))
-    page.on("pageerror", lambda e: page.console_errors.append(f"pageerror: {e}"))
-    yield page
-    context.close()
-    browser.close()
-    pw.stop()
+    with chromium() as browser, new_page(browser, 820, 520) as page:
+        yield page
 
 
 def test_every_renderer_in_hello_renders_a_frame(server, page):
