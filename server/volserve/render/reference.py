@@ -172,6 +172,8 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
     v = trilinear(data, xi)
     res = np.zeros((len(o), 4))
     if comp in ("mip", "minip", "average"):
+        if table.tf.gradient_active:
+            raise ValueError(f"gradient opacity has no meaning for the projection {comp!r} (render/scene.py refuses it)")
         if comp == "mip":
             val = np.where(valid, v, -np.inf).max(axis=1)
         elif comp == "minip":
@@ -190,8 +192,14 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
         res[:, 3] = a
         return res
     rgb, tau = table(v)
+    grad = None
+    go = table.tf.gradient_opacity
+    if go is not None and go.active:
+        # Gradient opacity scales tau (Eq. 2.28): f(|grad v|) of the exact gradient, data units per world length.
+        grad = gradient(data, xi, spacing)
+        tau = tau * go.factor(np.linalg.norm(grad, axis=-1))
     if opts.shading:
-        rgb = _shade(data, xi, p, rgb, d, opts, spacing, volume, lights)
+        rgb = _shade(data, xi, p, rgb, d, opts, spacing, volume, lights, grad)
     tau_len = np.where(valid, tau * length / d0, 0.0)
     if comp == "extinction":
         depth_before = np.cumsum(tau_len, axis=1) - tau_len
@@ -210,19 +218,28 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
     return res
 
 
-def _shade(data, xi, p, rgb, d, opts, spacing, volume, lights: tuple[WorldLight, ...]) -> np.ndarray:
-    """Blinn–Phong summed over the lights, central differences of the trilinear field: shading.glsl.
-
-    C·(k_a + k_d Σ I_l c_l |n·L_l|) + k_s Σ I_l c_l |n·H_l|^shininess, two-sided; point
-    lights have L = normalize(p_light − p) and no distance falloff.
-    """
-    from .volume_texture import value_mapping
-    a, _ = value_mapping(volume)
+def gradient(data, xi, spacing) -> np.ndarray:
+    """The gradient of the trilinear field by central differences at ±1 voxel per axis (include/gradient.glsl),
+    data units per world length; indices clamp to the grid as the texture's edge clamp does."""
     g = np.empty(xi.shape)
     for axis in range(3):
         e = np.zeros(3)
         e[axis] = 1.0
-        g[..., axis] = (trilinear(data, xi + e) - trilinear(data, xi - e)) / (2.0 * spacing[axis]) / a
+        g[..., axis] = (trilinear(data, xi + e) - trilinear(data, xi - e)) / (2.0 * spacing[axis])
+    return g
+
+
+def _shade(data, xi, p, rgb, d, opts, spacing, volume, lights: tuple[WorldLight, ...],
+           grad: np.ndarray | None = None) -> np.ndarray:
+    """Blinn–Phong summed over the lights, central differences of the trilinear field: shading.glsl.
+
+    C·(k_a + k_d Σ I_l c_l |n·L_l|) + k_s Σ I_l c_l |n·H_l|^shininess, two-sided; point
+    lights have L = normalize(p_light − p) and no distance falloff. ``grad``: :func:`gradient`, if known.
+    """
+    from .volume_texture import value_mapping
+    a, _ = value_mapping(volume)
+    # In texel units per length, as the shader's on-the-fly gradient (its 1e-8 flat-region threshold).
+    g = (gradient(data, xi, spacing) if grad is None else grad) / a
     length = np.linalg.norm(g, axis=-1)
     n = -g / np.maximum(length, 1e-300)[..., None]
     m = opts.material
