@@ -103,7 +103,7 @@ def ray_intervals(scene: Scene, volume: Volume, o: np.ndarray, d: np.ndarray) ->
 
 def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, step: float | None = None,
                      jitter: str = "scene", pixels: np.ndarray | None = None,
-                     compositing: str | None = None) -> np.ndarray:
+                     compositing: str | None = None, lit: dict | None = None) -> np.ndarray:
     """Premultiplied RGBA (float64) for ``pixels`` (N, 2) or the whole image (H, W, 4).
 
     Args:
@@ -111,6 +111,8 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
         jitter: "scene" places samples as GL does (midpoints, or the scene's seeded jitter
             around them), "midpoint" always at segment midpoints (ground truth).
         compositing: override the scene's compositing form.
+        lit: resolution of the lit models' dense terms (light/frame_reference.py ``LitTerms``:
+            directions, disk, step; medium=False drops the isotropic medium, for error studies).
     """
     whole = pixels is None
     if whole:
@@ -131,8 +133,10 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
     # Into the volume frame (world = R @ frame, R the volume's direction), as the planners do.
     rot = np.asarray(volume.direction, dtype=np.float64)
     o_all, d_all = o_all @ rot, d_all @ rot
-    lights = tuple(WorldLight(lt.point, tuple(rot.T @ np.asarray(lt.vector)), lt.radiance)
-                   for lt in world_lights(scene.lights, scene.camera))
+    lights = tuple(_into_frame(lt, rot.T) for lt in world_lights(scene.lights, scene.camera))
+    # The lit models' factors (AO, bleeding, shadows, spot and area), densely: light/frame_reference.py.
+    from ..light.frame_reference import frame_terms
+    terms = frame_terms(scene, volume, lights, **(lit or {}))
     t0_all, t1_all = ray_intervals(scene, volume, o_all, d_all)
     out = np.zeros((len(pixels), 4))
     bg = np.asarray(opts.background, dtype=np.float64)
@@ -152,15 +156,24 @@ def render_reference(scene: Scene, volume: Volume, width: int, height: int, *, s
                 end += 1
             sel = order[start:end]
             out[sel] = _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o_all[sel], d_all[sel],
-                                  t0_all[sel], t1_all[sel], j_all[sel], int(ks[end - 1]), volume, lights)
+                                  t0_all[sel], t1_all[sel], j_all[sel], int(ks[end - 1]), volume, lights, terms)
             start = end
         # Background behind the volume, as in the shader.
         out[idx] = out[idx] + (1.0 - out[idx, 3:4]) * bg
     return out.reshape(height, width, 4) if whole else out
 
 
+def _into_frame(light: WorldLight, rot_t: np.ndarray) -> WorldLight:
+    """A world light in the volume frame (its position/direction, spot beam and area edges through Rᵀ)."""
+    from dataclasses import replace
+
+    def f(v):
+        return None if v is None else tuple(float(c) for c in rot_t @ np.asarray(v, dtype=np.float64))
+    return replace(light, vector=f(light.vector), beam=f(light.beam), edge_u=f(light.edge_u), edge_v=f(light.edge_v))
+
+
 def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j, kmax, volume,
-               lights) -> np.ndarray:
+               lights, terms=None) -> np.ndarray:
     k = np.arange(kmax, dtype=np.float64)[None, :]
     seg0 = t0[:, None] + k * dt
     valid = seg0 < t1[:, None]
@@ -198,9 +211,14 @@ def _integrate(data, spacing, half_n, table, d0, dt, comp, opts, o, d, t0, t1, j
         # Gradient opacity scales tau (Eq. 2.28): f(|grad v|) of the exact gradient, data units per world length.
         grad = gradient(data, xi, spacing)
         tau = tau * go.factor(np.linalg.norm(grad, axis=-1))
-    if opts.shading:
-        rgb = _shade(data, xi, p, rgb, d, opts, spacing, volume, lights, grad)
     tau_len = np.where(valid, tau * length / d0, 0.0)
+    if opts.shading:
+        lit = None
+        if terms is not None:   # dense factors where a sample can be seen (exp(-depth) bounds every form's T)
+            from ..light.frame_reference import LIVE_TRANSMITTANCE, lit_factors
+            live = (tau_len > 0) & (np.exp(-(np.cumsum(tau_len, axis=1) - tau_len)) > LIVE_TRANSMITTANCE)
+            lit = (terms, *lit_factors(terms, lights, p, live))
+        rgb = _shade(data, xi, p, rgb, d, opts, spacing, volume, lights, grad, lit)
     if comp == "extinction":
         depth_before = np.cumsum(tau_len, axis=1) - tau_len
         w = np.exp(-depth_before) * -np.expm1(-tau_len)
@@ -230,11 +248,13 @@ def gradient(data, xi, spacing) -> np.ndarray:
 
 
 def _shade(data, xi, p, rgb, d, opts, spacing, volume, lights: tuple[WorldLight, ...],
-           grad: np.ndarray | None = None) -> np.ndarray:
+           grad: np.ndarray | None = None, lit: tuple | None = None) -> np.ndarray:
     """Blinn–Phong summed over the lights, central differences of the trilinear field: shading.glsl.
 
     C·(k_a + k_d Σ I_l c_l |n·L_l|) + k_s Σ I_l c_l |n·H_l|^shininess, two-sided; point
     lights have L = normalize(p_light − p) and no distance falloff. ``grad``: :func:`gradient`, if known.
+    ``lit``: (LitTerms, ambient factor (..., 3), light factors (..., n)) of a lit model
+    (light/frame_reference.py): k_a is scaled by the first, light l's c_l by its factor.
     """
     from .volume_texture import value_mapping
     a, _ = value_mapping(volume)
@@ -246,7 +266,10 @@ def _shade(data, xi, p, rgb, d, opts, spacing, volume, lights: tuple[WorldLight,
     diff = np.zeros(rgb.shape)
     spec = np.zeros(rgb.shape)
     view = d[:, None, :]
-    for light in lights:
+    ambient, medium = m.ambient, np.zeros(rgb.shape)
+    if lit is not None:
+        ambient = m.ambient * lit[1]
+    for i, light in enumerate(lights):
         if light.point:
             to = np.asarray(light.vector)[None, None, :] - p
             L = to / np.maximum(np.linalg.norm(to, axis=-1, keepdims=True), 1e-300)
@@ -256,11 +279,16 @@ def _shade(data, xi, p, rgb, d, opts, spacing, volume, lights: tuple[WorldLight,
         hl = np.linalg.norm(h, axis=-1)
         ndh = np.abs((n * h).sum(-1)) / np.maximum(hl, 1e-300)
         c = np.asarray(light.radiance)
+        if lit is not None:
+            c = c * lit[2][..., i:i + 1]
+            medium += c
         diff += np.abs((n * L).sum(-1))[..., None] * c
         # A light straight behind the volume (L = view direction) has no half vector: no highlight.
         spec += np.where(hl > 1e-6, ndh ** m.shininess, 0.0)[..., None] * c
-    shaded = rgb * (m.ambient + m.diffuse * diff) + m.specular * spec
-    return np.where((length < 1e-8)[..., None], rgb, shaded)
+    shaded = rgb * (ambient + m.diffuse * diff) + m.specular * spec
+    # No gradient: unlit, but the extinction model lights the medium isotropically (LIGHT_MEDIUM).
+    flat = rgb * (ambient + m.diffuse * medium) if lit is not None and lit[0].medium else rgb
+    return np.where((length < 1e-8)[..., None], flat, shaded)
 
 
 #: A pixel is covered where either image's alpha exceeds this (issue 9: RMSE over content).
@@ -289,7 +317,7 @@ def error_metrics(image: np.ndarray, reference: np.ndarray) -> dict:
 def converged_reference(scene: Scene, volume: Volume, width: int, height: int, *, measured: float | None = None,
                         images: list[np.ndarray] | None = None, pixels: np.ndarray | None = None,
                         start: float = 0.25, finest: float = 1 / 64,
-                        compositing: str | None = None) -> tuple[np.ndarray, dict]:
+                        compositing: str | None = None, lit: dict | None = None) -> tuple[np.ndarray, dict]:
     """Ground truth for this scene: the midpoint reference at steps start, start/2, ... until
     one halving changes the image (covered RMSE) by less than a tenth of the error being
     measured: ``measured``, or the smallest covered RMSE of ``images`` against the newest
@@ -302,7 +330,7 @@ def converged_reference(scene: Scene, volume: Volume, width: int, height: int, *
 
     def ref(step):
         return render_reference(scene, volume, width, height, step=step, jitter="midpoint", pixels=pixels,
-                                compositing=compositing)
+                                compositing=compositing, lit=lit)
     prev, step = ref(start), start
     while True:
         step /= 2
