@@ -24,6 +24,7 @@ uniform float u_dt0;            // first piece, world
 uniform float u_growth;
 uniform float u_inv_d0;         // 1 / D0
 uniform int u_max_cuboids;
+#include "include/light_cut.glsl"
 
 float exit_distance(vec3 x, vec3 l) {
     vec3 inv = 1.0 / mix(l, vec3(1e-30), lessThan(abs(l), vec3(1e-30)));
@@ -53,6 +54,13 @@ void main() {
     int b = a == 0 ? 1 : 0, e = a == 2 ? 1 : 2;
     vec3 uc = vec3(c), lc = l / u_cell;     // cell coordinates; path in cells per world unit
     float t0 = 0.0, dt = u_dt0, depth = 0.0;
+#ifdef CUT
+    // Only the axis's part in the kept region: a piece straddling a cut face would be snapped to
+    // whole cells on either side of it (the box faces need no such care: the path ends there).
+    vec2 kept = kept_interval(x, l, D);
+    t0 = kept.x;
+    D = max(kept.x, kept.y);
+#endif
     for (int k = 0; k < u_max_cuboids && t0 < D; ++k) {
         float t1 = min(t0 + dt, D), tm = 0.5 * (t0 + t1);
         float s0 = uc[a] + t0 * lc[a], s1 = uc[a] + t1 * lc[a];

@@ -6,7 +6,9 @@
 // (a light's position, the four stratum centres of an area light, or a directional light's
 // direction) up to the light or the box exit, in segments of at most u_ds with one sample at each
 // segment's midpoint, classified like the ray caster's samples (include/lut.glsl). An area
-// light's depth is -ln of the mean transmittance of its four rays.
+// light's depth is -ln of the mean transmittance of its four rays. With CUT, each ray marches only
+// its part inside the scene's crop box and on the kept side (n·p + d >= 0) of every clip plane:
+// what is cut away casts no shadow.
 layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
 uniform sampler3D u_volume;
 #include "include/lut.glsl"
@@ -20,6 +22,7 @@ uniform vec3 u_targets[N_TARGETS];
 uniform float u_ds;             // longest segment, world
 uniform int u_max_samples;
 layout(r32f, binding = 0) uniform writeonly image3D u_out;
+#include "include/light_cut.glsl"
 
 float exit_distance(vec3 x, vec3 l) {
     vec3 inv = 1.0 / mix(l, vec3(1e-30), lessThan(abs(l), vec3(1e-30)));
@@ -42,10 +45,16 @@ void main() {
             l = dist > 0.0 ? v / dist : vec3(0.0, 0.0, 1.0);
             D = dist > 0.0 ? min(dist, exit_distance(x, l)) : 0.0;
         }
-        int n = min(int(ceil(D / u_ds)), u_max_samples);
-        float len = n > 0 ? D / float(n) : 0.0, depth = 0.0;
+        float t0 = 0.0, t1 = D;
+#ifdef CUT
+        vec2 kept = kept_interval(x, l, D);
+        t0 = kept.x;
+        t1 = max(kept.x, kept.y);
+#endif
+        int n = min(int(ceil((t1 - t0) / u_ds)), u_max_samples);
+        float len = n > 0 ? (t1 - t0) / float(n) : 0.0, depth = 0.0;
         for (int k = 0; k < n; ++k) {
-            vec3 p = x + (float(k) + 0.5) * len * l;
+            vec3 p = x + (t0 + (float(k) + 0.5) * len) * l;
             depth += lut(texture(u_volume, p * u_inv_extent + 0.5).r).a;
         }
 #if N_TARGETS == 1

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from volserve.light.ambient import ambient_oracle, shell_table
-from volserve.light.geometry import LightGeometry, cache_grid
+from volserve.light.geometry import Cut, LightGeometry, cache_grid
 from volserve.light.gpu import read_texture
 from volserve.light.nodes import AmbientCache, ExtinctionVolume, ShadowCache
 from volserve.light.reference import DenseLight
@@ -65,6 +65,53 @@ def test_gl_cones_equal_their_float64_twin(renderer, phantom):
             assert np.abs(gl - want).max() <= 2e-5 * max(1.0, want.max()), (light.kind, spu)
 
 
+def test_gl_cones_and_rays_with_a_cut_equal_their_float64_twins(renderer, phantom):
+    """Crop box and an oblique clip plane: the cut τ volume (cell coverage) and the cone's kept interval
+    (light_cut.glsl) against Cut.coverage / cone_oracle; shadow rays end at the cut faces."""
+    p = phantom
+    g = p["grid"]
+    h = 0.5 * np.asarray(g.extent)
+    cut = Cut(tuple(h * (-0.6, -0.5, -0.7)), tuple(h * (0.55, 0.6, 0.4)), ((0.3, -0.5, -0.8, 0.1 * h[0]),))   # rays towards the light leave through it
+    tau_cut = renderer.cache.get(ExtinctionVolume(TF_V, p["vol"].version, g.cells, cut=cut), p["ctx"]).values
+    tau = renderer.cache.get(ExtinctionVolume(TF_V, p["vol"].version, g.cells), p["ctx"]).values
+    np.testing.assert_allclose(tau_cut, tau * cut.coverage(g), rtol=1e-6, atol=1e-9)
+    assert 0.2 < (tau_cut.sum() / tau.sum()) < 0.8
+    d = np.array([0.31, 0.83, 0.47])
+    light = LightGeometry("directional", tuple(d / np.linalg.norm(d)), math.tan(math.radians(4.0)))
+    node = ShadowCache(TF_V, p["vol"].version, g.cells, light, "cone", 50.0, 0.1, cut=cut)
+    gl = _at(read_texture(renderer.cache.get(node, p["ctx"])), p["pts"])
+    want = cone_oracle(sat_oracle(tau_cut), g, light, 50.0, 0.1, p["d0"], p["pts"], cut)
+    assert np.abs(gl - want).max() <= 2e-5 * max(1.0, want.max())
+    uncut = cone_oracle(p["sat"], g, light, 50.0, 0.1, p["d0"], p["pts"])
+    assert np.abs(uncut - want).max() > 0.1          # the cut changes the shadows
+    # Shadow rays end at the cut faces: against the dense reference of the same cut (DenseLight's τ = 0
+    # outside the kept region), at the cache points inside it.
+    ray = LightGeometry("directional", light.vector)
+    every = np.stack(np.meshgrid(*(np.arange(n + 1) for n in g.cells), indexing="ij"), -1).reshape(-1, 3)
+    pts = every[cut.inside(g.point_positions(every))][::7]
+    gl = _at(read_texture(renderer.cache.get(ShadowCache(TF_V, p["vol"].version, g.cells, ray, "ray", 250.0, 0.0,
+                                                         _lut_uniforms(p), cut), p["ctx"])), pts)
+    x = g.point_positions(pts)
+    inside = np.ones(len(pts), bool)
+    # The dense rays cross the cut faces at arbitrary points, first order in their step: at 0.02 D0 their
+    # own error is ~1.5e-4 RMSE here (0.01 halves it), well under the bound.
+    want = DenseLight(p["vol"], p["tf"], cut).shadow_ray_depth(x, ray, step=0.02 * p["d0"])
+    assert len(pts) > 100
+    diff = np.exp(-gl[inside]) - np.exp(-want[inside])
+    assert float(np.sqrt(np.mean(diff ** 2))) < 1e-3 and np.abs(diff).max() < 5e-3
+    assert np.abs(np.exp(-want) - np.exp(-DenseLight(p["vol"], p["tf"]).shadow_ray_depth(x, ray))).max() > 0.1
+
+
+def _lut_uniforms(p) -> tuple:
+    """The classification uniforms a planner gives a shadow-ray cache for the phantom's TF."""
+    from volserve.render.plan import VolumeMeta
+    from volserve.render.renderers import common
+    scene = Scene.from_json({"tf": p["tf"].to_json()}, default_camera=framing_camera(p["vol"].extent))
+    f = common.Feature()
+    common.classification(scene, VolumeMeta.of(p["vol"]), f)
+    return tuple(sorted((k, v) for k, v in f.uniforms.items() if k.startswith("u_lut") or k in ("u_inv_extent", "u_inv_ref_step")))
+
+
 def test_ao_is_exactly_one_in_empty_space_and_exp_minus_tau_r_in_a_homogeneous_medium(renderer):
     # A small ball in a large empty volume: cache points whose neighbourhood holds no cell of it read 0 exactly.
     vol = make_synthetic({"kind": "sphere", "size": 48, "radius": 0.3})
@@ -107,11 +154,7 @@ def test_caches_against_the_dense_reference(renderer, phantom):
                                                          0.1), p["ctx"])), p["pts"])
     cone_rmse = float(np.sqrt(np.mean((np.exp(-gl) - np.exp(-dense.cone_depth(x, light))) ** 2)))
     ray = LightGeometry("directional", light.vector)
-    scene = Scene.from_json({"tf": p["tf"].to_json()}, default_camera=framing_camera(p["vol"].extent))
-    from volserve.render.renderers import common
-    f = common.Feature()
-    common.classification(scene, __import__("volserve.render.plan", fromlist=["VolumeMeta"]).VolumeMeta.of(p["vol"]), f)
-    lut = tuple(sorted((k, v) for k, v in f.uniforms.items() if k.startswith("u_lut") or k in ("u_inv_extent", "u_inv_ref_step")))
+    lut = _lut_uniforms(p)
     gl = _at(read_texture(renderer.cache.get(ShadowCache(TF_V, p["vol"].version, p["grid"].cells, ray, "ray", 250.0,
                                                          0.0, lut), p["ctx"])), p["pts"])
     ray_rmse = float(np.sqrt(np.mean((np.exp(-gl) - np.exp(-dense.shadow_ray_depth(x, ray))) ** 2)))

@@ -95,6 +95,45 @@ def test_homogeneous_shadow_is_exp_of_optical_depth_for_every_cone_inside(tmp_pa
     assert expected < 0.9
 
 
+#: Keep z <= -1 + 2 * 20/39 (a cache-cell boundary at cache_scale 1): the half nearer the light is cut away.
+KEEP_Z = -1.0 + 2.0 * 20 / 39
+
+
+@pytest.mark.parametrize("model,cone", [("extinction", 0.0), ("extinction", 5.0), ("phong_shadows", 0.0)])
+@pytest.mark.parametrize("cut", ["crop", "clip_plane"])
+def test_what_crop_and_clip_planes_cut_away_casts_no_shadow(tmp_path, model, cone, cut):
+    """The medium's half between the light and the kept half is cut away: the light enters the kept
+    medium at its cut face, so the factor at depth d below it is exp(-tau d) — not exp(-tau (d + the
+    cut-away depth)), what a light cache built from the uncut volume gives (about 3x darker here)."""
+    render_opts = {"jitter": False, "step": 0.25, "ert": 0.0, "output": "shadow", "illumination": {
+        "model": model, "cache_scale": 1.0, "soft_shadows": {"samples_per_unit": 50, "growth": 0.1}}}
+    if cut == "crop":
+        render_opts["crop"] = {"min": [0, 0, 0], "max": [1, 1, (KEEP_Z + 1) / 2]}
+    else:
+        render_opts["clip_planes"] = [[0, 0, -1, KEEP_Z]]     # keep -z + KEEP_Z >= 0
+
+    async def go(s):
+        vol = await s.call("volume.open", {"synthetic": {"kind": "slab", "size": SIZE, "thickness": 3.0}})
+        sc = await s.call("scene.create", {"volume": vol["id"], "camera": CAMERA, "tf": TF,
+                                           "lights": [{**SUN, "cone_angle": cone}], "render": render_opts})
+        return await render(s, sc["id"])
+    img = run(tmp_path, go)
+    d0 = 2.0 / (SIZE - 1)
+    tau = -math.log1p(-ALPHA) / d0
+    depth = KEEP_Z + 1.0                            # the kept medium along the rays
+    expected = (1.0 + math.exp(-tau * depth)) / 2.0 / math.cosh(tau * 0.25 * d0 / 2.0)
+    uncut = expected * math.exp(-tau * (1.0 - KEEP_Z))
+    reach = 1.0 - 2.0 * math.tan(math.radians(cone)) - 3 * d0
+    xs = _pixel_x(img.shape[1])
+    inside = (np.abs(xs)[None, :] < reach) & (np.abs(xs)[:, None] < reach)
+    mean = img[..., 0] / np.maximum(img[..., 3], 1e-30)
+    err = float(np.abs(mean[inside] - expected).max())
+    print(f"{model} cone {cone} {cut}: max |factor - closed form| {err:.2e} (uncut would be {expected - uncut:.3f} off)")
+    assert err < 1e-4, (model, cone, cut, err)
+    assert expected - uncut > 0.2
+    assert np.abs(img[..., 3][inside] - (1 - math.exp(-tau * depth))).max() < 1e-4
+
+
 def test_a_wide_cone_that_leaves_the_medium_is_lighter_near_its_edges(tmp_path):
     """The closed form holds only while the cone stays inside: outside the box is empty space."""
     async def go(s):

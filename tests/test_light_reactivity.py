@@ -71,6 +71,13 @@ def test_extinction_scene_edits_rebuild_what_algorithm_4_says():
     # AO, a program variant each; the shadow caches themselves untouched.
     assert step({"render": {"illumination": {"bleeding": True}}}) == {
         "extinction_volume": 1, "extinction_sat": 1, "ao_cache": 1, "light_cache": 1, "light_program": 2, "program": 1}
+    # Crop: the cut-away part casts no shadow, so τ, the SATs, AO and the shadow caches rebuild (not the
+    # TF's tables, not the volume), and the cone program gets its CUT variant; orbiting the cropped
+    # scene rebuilds nothing.
+    assert step({"render": {"crop": {"min": [0, 0, 0], "max": [1, 1, 0.6]}}}) == {
+        "extinction_volume": 2, "extinction_sat": 2, "ao_cache": 1, "shadow_cache": 2, "light_cache": 1,
+        "light_program": 1}
+    assert step({"camera": sc.camera.orbit(-20, 5).to_json()}) == {}
     # Back to phong: no light node is built and the program is another variant.
     assert step({"render": {"illumination": {"model": "phong"}}}) == {"program": 1}
 

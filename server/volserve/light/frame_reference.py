@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..render.scene import MAX_SHADOWED_LIGHTS
-from .geometry import LightGeometry, light_geometry
+from .geometry import LightGeometry, light_geometry, scene_cut
 from .reference import DenseLight
 
 #: Samples behind less than this transmittance are not lit (their weight is below it).
@@ -70,7 +70,8 @@ class LitTerms:
         self.model = model
         #: Isotropic light in gradient-free media (model extinction; ``medium`` overrides, for error studies).
         self.medium = model == "extinction" if medium is None else bool(medium)
-        self.dense = DenseLight(volume, scene.tf)
+        rt = np.eye(3) if rot_t is None else np.asarray(rot_t, dtype=np.float64)
+        self.dense = DenseLight(volume, scene.tf, scene_cut(opts, volume, rt))
         self.step = step * self.dense.d0
         self.directions, self.disk = int(directions), int(disk)
         self.ambient = None

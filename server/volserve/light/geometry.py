@@ -62,6 +62,83 @@ def cache_grid(dims: tuple[int, int, int], spacing: tuple[float, float, float], 
 
 
 @dataclass(frozen=True)
+class Cut:
+    """What the scene cuts away — ``render.crop`` and ``render.clip_planes`` — in the volume frame.
+
+    Cut-away material is not there for the light either: it casts no shadow and occludes no
+    ambient light (a key of the extinction volume and the shadow rays, so a crop or clip edit
+    rebuilds the light cache and nothing else). ``lo``/``hi``: the kept box (world units);
+    ``planes``: (n, d) with n·p + d ≥ 0 kept, as the ray caster clips (include/rays.glsl).
+    """
+
+    lo: tuple[float, float, float]
+    hi: tuple[float, float, float]
+    planes: tuple[tuple[float, float, float, float], ...] = ()
+
+    def inside(self, p: np.ndarray) -> np.ndarray:
+        """Kept or not, at points p (..., 3) of the volume frame (the dense reference's exact cut)."""
+        p = np.asarray(p, dtype=np.float64)
+        keep = np.all((p >= np.asarray(self.lo) - 1e-9) & (p <= np.asarray(self.hi) + 1e-9), axis=-1)
+        for *n, d in self.planes:
+            keep &= p @ np.asarray(n, dtype=np.float64) + d >= 0.0
+        return keep
+
+    def interval(self, x: np.ndarray, l: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(t0, t1): the part of each path x + t l, 0 <= t <= D, in the kept region (convex: one
+        interval; empty where t1 <= t0). Twin of include/light_cut.glsl."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / np.where(np.abs(l) < 1e-30, 1e-30, l)
+            a, b = (np.asarray(self.lo) - x) * inv, (np.asarray(self.hi) - x) * inv
+        t0 = np.maximum(0.0, np.minimum(a, b).max(axis=-1))
+        t1 = np.minimum(D, np.maximum(a, b).min(axis=-1))
+        for *n, d in self.planes:
+            n = np.asarray(n, dtype=np.float64)
+            nd, no = l @ n, x @ n + d
+            par = np.abs(nd) < 1e-30
+            with np.errstate(divide="ignore", invalid="ignore"):
+                hit = -no / np.where(par, 1.0, nd)
+            t1 = np.where(par & (no < 0), -1.0, t1)
+            t0 = np.where(~par & (nd > 0), np.maximum(t0, hit), t0)
+            t1 = np.where(~par & (nd < 0), np.minimum(t1, hit), t1)
+        return t0, t1
+
+    def coverage(self, grid: CacheGrid) -> np.ndarray:
+        """The kept fraction of each cache cell, (cz, cy, cx) float32.
+
+        Exact for the box (the product of per-axis overlaps); for a plane, the fraction of the
+        cell's width along the normal that lies on the kept side (exact for a plane parallel
+        to a face, a smooth approximation otherwise, good to the cache's own resolution).
+        """
+        cells = np.asarray(grid.cells)
+        lo_c, cell = grid.lo, grid.cell
+        axes = []
+        for a in range(3):
+            e0 = lo_c[a] + np.arange(cells[a]) * cell[a]
+            overlap = np.clip(np.minimum(e0 + cell[a], self.hi[a]) - np.maximum(e0, self.lo[a]), 0.0, None)
+            axes.append(overlap / cell[a])
+        frac = axes[2][:, None, None] * axes[1][None, :, None] * axes[0][None, None, :]
+        if self.planes:
+            cz, cy, cx = (lo_c[a] + (np.arange(cells[a]) + 0.5) * cell[a] for a in (2, 1, 0))
+            for *n, d in self.planes:
+                n = np.asarray(n, dtype=np.float64)
+                signed = (cz[:, None, None] * n[2] + cy[None, :, None] * n[1] + cx[None, None, :] * n[0] + d)
+                width = float(np.abs(n) @ cell)        # the cell's extent along n
+                frac = frac * np.clip(signed / width + 0.5, 0.0, 1.0)
+        return frac.astype(np.float32)
+
+
+def scene_cut(opts, volume, rotation: np.ndarray) -> Cut | None:
+    """The scene's :class:`Cut` (``rotation`` = Rᵀ into the volume frame), None when nothing is cut."""
+    from ..render.geometry import box_bounds
+    if opts.crop is None and not opts.clip_planes:
+        return None
+    lo, hi = box_bounds(volume.extent, opts.crop)
+    r = np.asarray(rotation, dtype=np.float64)
+    planes = tuple((*map(float, r @ np.asarray(p[:3], dtype=np.float64)), float(p[3])) for p in opts.clip_planes)
+    return Cut(tuple(map(float, lo)), tuple(map(float, hi)), planes)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
 class LightGeometry:
     """A light as a shadow cache sees it, in the volume frame: the key of its cache (light/nodes.py).
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..render.nodes import TfLut, TfTable, VolumeTexture
 from ..render.resources import PROGRAM_BYTES, BuildContext, Node
-from .geometry import CacheGrid, LightGeometry
+from .geometry import CacheGrid, Cut, LightGeometry
 
 
 def _grid(ctx: BuildContext, volume: int, cells: tuple[int, int, int]) -> tuple[CacheGrid, float]:
@@ -69,6 +69,7 @@ class ExtinctionVolume(Node):
     volume: int
     cells: tuple[int, int, int]
     channel: str = "tau"
+    cut: Cut | None = None          # crop box and clip planes: cut-away cells hold no extinction
     kind: ClassVar[str] = "extinction_volume"
     memory: ClassVar[str] = "host"
 
@@ -78,7 +79,11 @@ class ExtinctionVolume(Node):
     def build(self, ctx: BuildContext, table: Any) -> ExtinctionCells:
         from .extinction import extinction_volume
         tau, rgb = extinction_volume(ctx.volume(self.volume).data, table, self.cells, with_rgb=self.channel == "rgb")
-        return ExtinctionCells(tau if self.channel == "tau" else rgb)
+        values = tau if self.channel == "tau" else rgb
+        if self.cut is not None:
+            kept = self.cut.coverage(_grid(ctx, self.volume, self.cells)[0])
+            values = values * (kept if values.ndim == 3 else kept[..., None])
+        return ExtinctionCells(values)
 
 
 class SatTextures:
@@ -101,10 +106,11 @@ class ExtinctionSAT(Node):
     volume: int
     cells: tuple[int, int, int]
     channel: str = "tau"
+    cut: Cut | None = None
     kind: ClassVar[str] = "extinction_sat"
 
     def inputs(self) -> tuple[Node, ...]:
-        return (ExtinctionVolume(self.tf, self.volume, self.cells, self.channel),)
+        return (ExtinctionVolume(self.tf, self.volume, self.cells, self.channel, self.cut),)
 
     def build(self, ctx: BuildContext, cells: ExtinctionCells) -> SatTextures:
         from .sat import build_sat, upload_sat
@@ -128,12 +134,13 @@ class AmbientCache(Node):
     shells: int
     radius: float           # voxels of the smallest spacing
     bleeding: bool = False
+    cut: Cut | None = None
     kind: ClassVar[str] = "ao_cache"
 
     def inputs(self) -> tuple[Node, ...]:
-        sats: tuple[Node, ...] = (ExtinctionSAT(self.tf, self.volume, self.cells, "tau"),)
+        sats: tuple[Node, ...] = (ExtinctionSAT(self.tf, self.volume, self.cells, "tau", self.cut),)
         if self.bleeding:
-            sats += (ExtinctionSAT(self.tf, self.volume, self.cells, "rgb"),)
+            sats += (ExtinctionSAT(self.tf, self.volume, self.cells, "rgb", self.cut),)
         defines = (("N_SHELLS", self.shells),) + ((("BLEEDING", True),) if self.bleeding else ())
         return sats + (LightProgram("light_ao.comp", defines),)
 
@@ -162,14 +169,16 @@ class ShadowCache(Node):
     samples_per_unit: float = 50.0
     growth: float = 0.0
     lut: tuple[tuple[str, Any], ...] = ()
+    cut: Cut | None = None
     kind: ClassVar[str] = "shadow_cache"
 
     def inputs(self) -> tuple[Node, ...]:
+        from .shadows import cut_defines, ray_targets
         if self.method == "cone":
-            return (ExtinctionSAT(self.tf, self.volume, self.cells, "tau"), LightProgram("light_shadow.comp"))
-        from .shadows import ray_targets
+            return (ExtinctionSAT(self.tf, self.volume, self.cells, "tau", self.cut),
+                    LightProgram("light_shadow.comp", cut_defines(self.cut)))
         return (VolumeTexture(self.volume), TfLut(self.tf, self.volume),
-                LightProgram("light_shadow_ray.comp", (("N_TARGETS", ray_targets(self.light)),)))
+                LightProgram("light_shadow_ray.comp", (("N_TARGETS", ray_targets(self.light)),) + cut_defines(self.cut)))
 
     def build(self, ctx: BuildContext, *inputs: Any) -> Any:
         from .shadows import run_cone, run_rays
@@ -177,10 +186,10 @@ class ShadowCache(Node):
         if self.method == "cone":
             sat, program = inputs
             return run_cone(ctx.gl, program, sat.textures[0], grid, self.light, self.samples_per_unit,
-                            self.growth, d0)
+                            self.growth, d0, self.cut)
         volume_tex, lut_tex, program = inputs
         return run_rays(ctx.gl, program, volume_tex, lut_tex, dict(self.lut), grid, self.light,
-                        self.samples_per_unit)
+                        self.samples_per_unit, self.cut)
 
 
 @dataclass(frozen=True)

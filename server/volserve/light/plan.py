@@ -25,7 +25,7 @@ import numpy as np
 
 from ..render.lighting import world_lights
 from ..render.scene import MAX_SHADOWED_LIGHTS
-from .geometry import cache_grid, light_geometry
+from .geometry import cache_grid, light_geometry, scene_cut
 from .nodes import AmbientCache, LightCache, ShadowCache
 
 if TYPE_CHECKING:
@@ -47,22 +47,23 @@ def illumination(scene: "Scene", volume: "VolumeMeta", opts: "RenderOptions", f:
     lights = world_lights(scene.lights, scene.camera)
     grid = cache_grid(volume.dims, volume.spacing, ill.cache_scale)
     tf, vol, cells = scene.versions["tf"], volume.version, grid.cells
+    cut = scene_cut(opts, volume, rt)      # what crop and clip planes remove casts no shadow
     shadowing = model in ("phong_shadows", "extinction")
 
     def shadow(light) -> ShadowCache:
         if model == "extinction":
             s = ill.soft_shadows
             return ShadowCache(tf, vol, cells, light_geometry(light, rt, cone=True), "cone", s.samples_per_unit,
-                               s.growth)
+                               s.growth, cut=cut)
         scratch = common.Feature()
         common.classification(scene, volume, scratch)
         lut = tuple(sorted((k, v) for k, v in scratch.uniforms.items()
                            if k.startswith("u_lut") or k in ("u_inv_extent", "u_inv_ref_step")))
         return ShadowCache(tf, vol, cells, light_geometry(light, rt, cone=False), "ray",
-                           ill.shadow_rays.samples_per_unit, 0.0, lut)
+                           ill.shadow_rays.samples_per_unit, 0.0, lut, cut)
 
     def ambient(bleeding: bool) -> AmbientCache:
-        return AmbientCache(tf, vol, cells, ill.ao.shells, ill.ao.radius, bleeding)
+        return AmbientCache(tf, vol, cells, ill.ao.shells, ill.ao.radius, bleeding, cut)
 
     packed: list = []              # terms in the packs: index k is g_terms[k] in light.glsl
     cache_grid_used = False

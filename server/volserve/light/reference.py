@@ -23,7 +23,7 @@ import numpy as np
 
 from ..render.transfer import exact_classification, reference_step
 from .extinction import trilinear
-from .geometry import LightGeometry
+from .geometry import Cut, LightGeometry
 
 #: Points x samples per batch (bounds memory at ~ 10 float64 arrays of this size).
 _BATCH = 1_500_000
@@ -49,7 +49,7 @@ def sunflower_disk(n: int) -> np.ndarray:
 class DenseLight:
     """The exact extinction field of a volume and a TF, and the lighting terms integrated densely."""
 
-    def __init__(self, volume, tf) -> None:
+    def __init__(self, volume, tf, cut: "Cut | None" = None) -> None:
         self.data = np.asarray(volume.data, dtype=np.float64)
         self.spacing = np.asarray(volume.spacing, dtype=np.float64)
         dims = np.asarray(volume.dims, dtype=np.float64)
@@ -59,12 +59,16 @@ class DenseLight:
         self.d0 = reference_step(volume)
         self.tf = tf
         self.value_range = volume.value_range
+        #: the scene's crop and clip planes (light/geometry.py): cut-away material has τ = 0
+        self.cut = cut
 
     def classify(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(straight rgb, τ per D0) at points p (..., 3); τ = 0 outside the box."""
         v = trilinear(self.data, p / self.spacing + self.half_n)
         rgb, tau = exact_classification(self.tf, self.value_range, v)
         inside = np.all((p >= self.lo - 1e-9) & (p <= self.hi + 1e-9), axis=-1)
+        if self.cut is not None:
+            inside &= self.cut.inside(p)
         return rgb, np.where(inside, tau, 0.0)
 
     def _exit(self, x: np.ndarray, l: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from .geometry import CacheGrid, LightGeometry
+from .geometry import CacheGrid, Cut, LightGeometry
 from .sat import box_sums
 
 #: Cuboids per cone at most (growth 0 at 1000 samples per unit across the diagonal: 1732).
@@ -51,7 +51,7 @@ def _exit_distance(grid: CacheGrid, x: np.ndarray, l: np.ndarray) -> np.ndarray:
 
 
 def cone_oracle(sat: np.ndarray, grid: CacheGrid, light: LightGeometry, samples_per_unit: float, growth: float,
-                d0: float, points: np.ndarray) -> np.ndarray:
+                d0: float, points: np.ndarray, cut: Cut | None = None) -> np.ndarray:
     """float64 twin of light_shadow.comp: optical depth at cache points ``points`` (N, (x, y, z))."""
     c = np.asarray(points, dtype=np.int64)
     uc = c.astype(np.float64)
@@ -74,6 +74,9 @@ def cone_oracle(sat: np.ndarray, grid: CacheGrid, light: LightGeometry, samples_
     e = np.where(a == 2, 1, 2)
     rows = np.arange(len(c))
     t0 = np.zeros(len(c))
+    if cut is not None:      # only the axis's part in the kept region (light_cut.glsl)
+        t0, D = cut.interval(x, l, D)
+        D = np.maximum(t0, D)
     dt = grid.unit / float(samples_per_unit)
     depth = np.zeros(len(c))
     for _ in range(MAX_CUBOIDS):
@@ -105,13 +108,28 @@ def cone_oracle(sat: np.ndarray, grid: CacheGrid, light: LightGeometry, samples_
     return depth / d0
 
 
+def cut_defines(cut: Cut | None) -> tuple[tuple[str, object], ...]:
+    """The defines of include/light_cut.glsl for a scene's cut (none when nothing is cut)."""
+    return () if cut is None else (("CUT", True), ("N_CLIP_PLANES", len(cut.planes)))
+
+
+def set_cut_uniforms(program, cut: Cut | None) -> None:
+    if cut is None:
+        return
+    program["u_cut_lo"].value = cut.lo
+    program["u_cut_hi"].value = cut.hi
+    if cut.planes:   # written as bytes: moderngl takes a one-element array as a plain vec4
+        program["u_planes"].write(np.asarray(cut.planes, dtype="f4").tobytes())
+
+
 def run_cone(gl, program, sat_texture, grid: CacheGrid, light: LightGeometry, samples_per_unit: float,
-             growth: float, d0: float):
+             growth: float, d0: float, cut: Cut | None = None):
     from .gpu import cache_texture, dispatch, set_uniforms
     out = cache_texture(gl, grid.points, 1)
     sat_texture.use(location=0)
     program["u_sat"].value = 0
     set_uniforms(program, cone_uniforms(grid, light, samples_per_unit, growth, d0))
+    set_cut_uniforms(program, cut)
     dispatch(gl, program, out, grid.points)
     return out
 
@@ -130,7 +148,7 @@ def ray_targets(light: LightGeometry) -> int:
 
 
 def run_rays(gl, program, volume_texture, lut_texture, lut_uniforms: dict, grid: CacheGrid, light: LightGeometry,
-             samples_per_unit: float):
+             samples_per_unit: float, cut: "Cut | None" = None):
     from .gpu import cache_texture, dispatch, set_uniforms
     out = cache_texture(gl, grid.points, 1)
     volume_texture.use(location=0)
@@ -138,5 +156,6 @@ def run_rays(gl, program, volume_texture, lut_texture, lut_uniforms: dict, grid:
     program["u_volume"].value = 0
     program["u_lut"].value = 1
     set_uniforms(program, {**lut_uniforms, **ray_uniforms(grid, light, samples_per_unit)})
+    set_cut_uniforms(program, cut)
     dispatch(gl, program, out, grid.points)
     return out
