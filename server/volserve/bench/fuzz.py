@@ -151,14 +151,13 @@ class Mutator:
         text = base if isinstance(base, str) else _dumps(base_obj)
         choice = self.rng.randrange(9)
         if choice == 0:
-            return text[: self.rng.randrange(max(1, len(text)))], True
+            return _text_wants(text[: self.rng.randrange(max(1, len(text)))])
         if choice == 1:
             i = self.rng.randrange(max(1, len(text)))
-            return text[:i] + chr(self.rng.randrange(32, 127)) + text[i + 1:], True
+            return _text_wants(text[:i] + chr(self.rng.randrange(32, 127)) + text[i + 1:])
         if choice == 2:
-            return re.sub(r"(-?\d+(\.\d+)?)(?=[,}\]])", lambda m: self.rng.choice(["NaN", "1e999", "-Infinity",
-                                                                                     "1" * 40, m.group(0)]),
-                          text, count=1), True
+            return _text_wants(re.sub(r"(-?\d+(\.\d+)?)(?=[,}\]])", lambda m: self.rng.choice(
+                ["NaN", "1e999", "-Infinity", "1" * 40, m.group(0)]), text, count=1))
         if choice == 3:
             return text[:-1] + ',"id":2,"id":{"x":1}}' if text.endswith("}") else text, True
         if choice == 4:
@@ -209,6 +208,16 @@ def _dumps(obj: Any) -> str:
         return json.dumps(obj)
     except (ValueError, RecursionError):
         return '{"jsonrpc":"2.0","id":1,"method":"server.hello"}'
+
+
+def _text_wants(text: str) -> tuple[str, bool]:
+    """A text mutation and whether it expects a reply: one that still parses as an object without
+    ``id`` is a notification (a changed character in a notification's params, e.g.), which may
+    get an error with id null or nothing; anything else must be answered."""
+    try:
+        return text, _wants_reply(json.loads(text))
+    except (ValueError, RecursionError):
+        return text, True
 
 
 def _wants_reply(msg: Any) -> bool:
