@@ -55,6 +55,20 @@ def test_scores_are_deterministic_and_rank_candidates(neghip_evaluator):
     assert thumb.shape == (32, 32) and thumb.dtype == np.uint8 and thumb.max() > 0
 
 
+def test_evaluated_candidates_leave_nothing_in_the_cache(neghip_evaluator):
+    """A search rates thousands of TFs once each: their resources are released after each evaluation,
+    so the job worker's cache (and RSS) does not grow with the number of candidates."""
+    ev = neghip_evaluator
+    rng = np.random.default_rng(3)
+    ev(rng.random((2, 4)))
+    cache = ev.core.renderer.cache
+    entries, gpu = len(cache), cache.used("gpu")
+    for _ in range(10):
+        ev(rng.random((3, 4)))
+    assert len(cache) == entries and cache.used("gpu") == gpu
+    assert not any(getattr(n, "tf", None) is not None for n in cache._entries)
+
+
 def test_the_data_footprint_decides_what_is_empty(neghip_evaluator):
     """Fog over the background (a TF on neghip's empty value 0) fills the box and earns (almost) nothing."""
     ev = neghip_evaluator

@@ -96,23 +96,30 @@ def render_candidates(core: RenderCore, volume: Volume, tfs: list[dict], cameras
     # One scene per candidate, only its camera updated per view: the TF's resources (LUT, empty-space
     # map) are keyed by the TF version and built once per candidate, not once per view.
     scenes = [Scene.from_json({"tf": tf, "render": render, "camera": cameras[0]}) for tf in tfs]
-    if not one_pass:
-        out = []
-        for scene in scenes:
-            frames = []
-            for k, camera in enumerate(cameras):
-                if k:
-                    scene.update({"camera": camera})
-                frames.append(core.renderer.render(scene, volume, size, size))
-            out.append(np.stack(frames))
-        return np.stack(out)
-    meta = VolumeMeta.of(volume)
-    plans = [views_plan(scene, meta, cameras, size, row=b, rows=len(scenes)) for b, scene in enumerate(scenes)]
-    plan = plans[0] if len(plans) == 1 else replace(plans[0], passes=tuple(p for pl in plans for p in pl.passes))
-    sources = BuildContext(core.renderer.ctx, volumes={volume.version: volume},
-                           tfs={scene.versions["tf"]: scene.tf for scene in scenes})
-    frame = core.renderer.run(plan, sources)
-    return split_views(frame, len(cameras), size, rows=len(scenes))
+    try:
+        if not one_pass:
+            out = []
+            for scene in scenes:
+                frames = []
+                for k, camera in enumerate(cameras):
+                    if k:
+                        scene.update({"camera": camera})
+                    frames.append(core.renderer.render(scene, volume, size, size))
+                out.append(np.stack(frames))
+            return np.stack(out)
+        meta = VolumeMeta.of(volume)
+        plans = [views_plan(scene, meta, cameras, size, row=b, rows=len(scenes)) for b, scene in enumerate(scenes)]
+        plan = plans[0] if len(plans) == 1 else replace(plans[0], passes=tuple(p for pl in plans for p in pl.passes))
+        sources = BuildContext(core.renderer.ctx, volumes={volume.version: volume},
+                               tfs={scene.versions["tf"]: scene.tf for scene in scenes})
+        frame = core.renderer.run(plan, sources)
+        return split_views(frame, len(cameras), size, rows=len(scenes))
+    finally:
+        # A candidate's TF resources (table, LUT, empty-space map, ...) are never used again: release
+        # them now instead of letting thousands of them fill the cache budget (on llvmpipe a 1.5 GiB
+        # budget of textures grew a job worker's RSS by ~0.7 MiB per candidate, several GiB a search).
+        done = {scene.versions["tf"] for scene in scenes}
+        core.renderer.cache.drop(lambda node: getattr(node, "tf", None) in done)
 
 
 def search_step(volume: Volume, size: int) -> float:
