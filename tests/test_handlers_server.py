@@ -34,6 +34,10 @@ def test_capabilities_come_from_the_servers_tables(tmp_path):
     caps = hello(tmp_path)["capabilities"]
     assert caps["renderers"] == [e.to_json() for e in RENDERERS.values()]
     assert all(set(r["compositing"]) <= set(caps["compositing"]) for r in caps["renderers"])
+    # What each renderer implements beyond the step, so a client offers gradient opacity only there.
+    by_name = {r["name"]: set(r["features"]) for r in caps["renderers"]}
+    assert {"gradient_opacity", "preintegrated", "adaptive"} <= by_name["raycast"]
+    assert "gradient_opacity" not in by_name["splat_view"] and "gradient_opacity" in by_name["slicing"]
     assert caps["compositing"] == list(COMPOSITING) and caps["colormaps"] == list(COLORMAPS)
     assert caps["presets"] == list(PRESETS) and caps["synthetic"] == list(SYNTHETIC)
     assert caps["light_types"] == list(LIGHT_TYPES) and caps["light_spaces"] == list(LIGHT_SPACES)

@@ -30,7 +30,8 @@ class RendererEntry:
 
     def to_json(self) -> dict:
         """As ``server.hello`` lists it."""
-        return {"name": self.name, "description": self.description, "compositing": list(self.compositing)}
+        return {"name": self.name, "description": self.description, "compositing": list(self.compositing),
+                "features": list(self.features)}
 
 
 RENDERERS: dict[str, RendererEntry] = {
