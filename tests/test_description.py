@@ -23,6 +23,18 @@ def test_describe_matches_the_numpy_oracle():
     assert d["info"]["histogram"]["log"][int(np.argmax(oracle))] == pytest.approx(np.log10(1 + oracle.max()), abs=1e-5)
 
 
+@pytest.mark.parametrize("dtype,lo,hi", [(np.uint8, 0, 255), (np.uint16, 0, 65535), (np.int16, -32768, 32767),
+                                         (np.uint16, 65000, 65003), (np.int16, -1024, 3071), (np.uint8, 7, 7)])
+def test_integer_histograms_by_level_equal_the_oracle(dtype, lo, hi):
+    """The bincount-of-levels path (integer data) bins exactly as np.histogram, narrow, signed and
+    constant ranges included (the value range's ends are the data's own min and max)."""
+    from volserve.volume.description import level_histogram_counts
+    rng = np.random.default_rng(7)
+    vol = Volume(rng.integers(lo, hi + 1, size=(23, 17, 29)).astype(dtype))
+    assert level_histogram_counts(vol).tolist() == numpy_histogram_counts(vol).tolist() == histogram_counts(vol).tolist()
+    assert int(level_histogram_counts(vol).sum()) == vol.data.size
+
+
 def test_os_errors_become_volume_errors():
     with pytest.raises(VolumeError, match="no such file"):
         with read_errors():

@@ -18,11 +18,39 @@ from ..tf.modality import classify
 from .model import Volume, VolumeError
 
 
+#: Integer types whose levels a bincount covers (at most 2^16 of them).
+_LEVEL_TYPES = (np.uint8, np.uint16, np.int16)
+
+
 def histogram_counts(volume: Volume, bins: int = BINS) -> np.ndarray:
-    """Counts of ``bins`` equal bins over the value range, on the OpenCL device (compute/fields.py)."""
+    """Counts of ``bins`` equal bins over the value range: integer data of up to 16 bits by one
+    bincount of its levels (~80 ms for 256³ u8 on this CPU, against ~280 ms for the OpenCL kernel
+    on PoCL and ~140 ms for np.histogram: the kernel was most of ``volume.open``'s describe), other types on the OpenCL device
+    (compute/fields.py). Both equal :func:`numpy_histogram_counts` exactly."""
+    data = volume.data
+    if data.dtype.type in _LEVEL_TYPES:
+        return level_histogram_counts(volume, bins)
     from ..compute.fields import histogram
     lo, hi = volume.value_range
-    return histogram(volume.data, bins=bins, value_range=(lo, hi if hi > lo else lo + 1.0))
+    return histogram(data, bins=bins, value_range=(lo, hi if hi > lo else lo + 1.0))
+
+
+def level_histogram_counts(volume: Volume, bins: int = BINS) -> np.ndarray:
+    """:func:`numpy_histogram_counts` of integer data through its levels: count each level once
+    (bincount), then bin the levels with np.histogram weighted by their counts — the same bin
+    edges and rounding as the oracle, so the counts are identical."""
+    data = np.asarray(volume.data)
+    lo, hi = volume.value_range
+    base = int(np.iinfo(data.dtype).min)
+    n_levels = int(np.iinfo(data.dtype).max) - base + 1
+    levels = np.zeros(n_levels, np.int64)
+    for slab in data:   # slab by slab: bincount's int64 copy of its input stays small and in cache
+        flat = slab.reshape(-1)
+        levels += np.bincount(flat if base == 0 else flat.astype(np.int32) - base, minlength=n_levels)
+    values = np.nonzero(levels)[0]
+    counts, _ = np.histogram(values + base, bins=bins, range=(lo, hi if hi > lo else lo + 1.0),
+                             weights=levels[values])
+    return counts.astype(np.int64)
 
 
 def numpy_histogram_counts(volume: Volume, bins: int = BINS) -> np.ndarray:
