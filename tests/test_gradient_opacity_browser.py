@@ -103,16 +103,29 @@ def test_editing_a_gradient_opacity_point_changes_the_frame(server, page):
     assert page.locator("#messages .msg.error").all_inner_texts() == [] and page.console_errors == []
 
 
-def test_a_renderer_without_it_is_refused_and_the_editor_reverts(server, page):
+def test_a_renderer_without_it_offers_no_curve_and_refuses_one(server, page):
+    """server.hello lists which renderers implement gradient opacity: with another one the box is off
+    and says why; switching to one while a curve is on is refused by the server, and the page keeps
+    the scene the server holds."""
     open_viewer(page, server.url + hash_for({"dataset": {"path": "neghip.nrrd"}}))
     first = wait_for_still(page)
     page.select_option("#renderer", "splat_axis")
     splat = wait_for_still(page, after_seq=first["seq"])
-    page.click("#go-enabled")     # refused at once, so the box may be unticked again before a check() could see it
+    assert page.locator("#go-enabled").is_disabled()
+    note = page.locator("#go-readout").inner_text()
+    assert "splat_axis" in note and "raycast" in note, note
+    # Back on the ray caster the curve can be turned on; asking splat_axis for it then is refused.
+    page.select_option("#renderer", "raycast")
+    back = wait_for_still(page, after_seq=splat["seq"])
+    assert page.locator("#go-enabled").is_enabled()
+    page.click("#go-enabled")
+    on = wait_for_still(page, after_seq=back["seq"])
+    assert page.evaluate("volserve.session.scene.tf.gradient_opacity.enabled") is True
+    page.select_option("#renderer", "splat_axis")
     page.wait_for_function("document.querySelectorAll('#messages .msg.error').length > 0", timeout=30_000)
     shown = " ".join(page.locator("#messages .msg.error").all_inner_texts())
-    assert "gradient opacity" in shown and "splat_axis" in shown
+    assert "gradient opacity" in shown and "splat_axis" in shown, shown
     page.wait_for_function("volserve.inSync")
-    assert "gradient_opacity" not in page.evaluate("volserve.session.scene.tf")
-    page.wait_for_function("!document.getElementById('go-enabled').checked")
-    assert page.evaluate("volserve.stats.last.seq") >= splat["seq"]
+    assert page.evaluate("volserve.session.scene.render.renderer") == "raycast"
+    assert page.evaluate("volserve.session.scene.tf.gradient_opacity.enabled") is True
+    assert page.evaluate("volserve.stats.last.seq") >= on["seq"]

@@ -399,10 +399,21 @@ class App {
 
   _showRender() {
     this.renderControls.show(this.render);
+    this._gradientSupport();
     this.material.show(this.render);
     this.illumination.show(this.render);
     this.clipPanel.setRender(this.render);
     this.lights.setShading(Boolean(this.render && this.render.shading));
+  }
+
+  /** The gradient-opacity curve only where the scene's renderer implements it (server.hello features). */
+  _gradientSupport() {
+    const go = this.tfEditor && this.tfEditor.gradient;
+    if (!go || !this.caps || !this.render) return;
+    const name = this.render.renderer;
+    const ok = this.caps.supports(name, 'gradient_opacity');
+    const having = this.caps.renderersWith('gradient_opacity');
+    go.setUnsupported(ok ? null : `off — the ${name} renderer has no gradient opacity${having.length ? ` (${having.join(', ')} have)` : ''}`);
   }
 
   // -- frames -----------------------------------------------------------------------
@@ -472,6 +483,7 @@ class App {
     if (!this.render) return;
     this.render = mergeRender(this.render, clone(patch));
     if (patch.shading !== undefined) this.lights.setShading(patch.shading);
+    if (patch.renderer !== undefined) this._gradientSupport();
     this._edit({ render: clone(patch) }, opts);
   }
 

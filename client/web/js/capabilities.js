@@ -18,11 +18,12 @@ export class Capabilities {
   constructor(caps = {}) {
     this.raw = caps;
     this.compositing = names(caps.compositing);
-    // [{name, description, compositing}]; a renderer that lists no forms takes every one.
+    // [{name, description, compositing, features}]; a renderer that lists no forms takes every one.
     this.renderers = (Array.isArray(caps.renderers) ? caps.renderers : []).map((r) => (typeof r === 'string'
       ? { name: r, description: '', compositing: [...this.compositing] }
       : { name: String(r.name), description: r.description || '',
-          compositing: Array.isArray(r.compositing) ? names(r.compositing) : [...this.compositing] }));
+          compositing: Array.isArray(r.compositing) ? names(r.compositing) : [...this.compositing],
+          ...(Array.isArray(r.features) ? { features: names(r.features) } : {}) }));
     this.colormaps = names(caps.colormaps);
     this.basis = isObject(caps.basis) ? caps.basis : {}; // kind -> {params: [{name, default, min, max}], ...}
     this.presets = names(caps.presets);
@@ -39,6 +40,17 @@ export class Capabilities {
   }
 
   renderer(name) { return this.renderers.find((r) => r.name === name) || null; }
+
+  /** Whether renderer `name` implements `feature` (its table entry's features; true when unknown). */
+  supports(name, feature) {
+    const r = this.renderer(name);
+    return !r || !Array.isArray(r.features) || r.features.includes(feature);
+  }
+
+  /** Names of the renderers that implement `feature`. */
+  renderersWith(feature) {
+    return this.renderers.filter((r) => Array.isArray(r.features) && r.features.includes(feature)).map((r) => r.name);
+  }
 
   /** The compositing forms renderer `name` supports (all of them for an unknown renderer). */
   compositingFor(name) {

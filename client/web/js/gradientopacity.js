@@ -132,11 +132,21 @@ export class GradientOpacityEditor {
     return best;
   }
 
+  /** Why the scene's renderer cannot apply the curve (null: it can): then a curve cannot be turned on. */
+  setUnsupported(note) {
+    this.unsupported = note || null;
+    this._sync();
+  }
+
   // -- DOM --------------------------------------------------------------------------
   _sync() {
     const { enabled, readout } = this.els;
     enabled.checked = this.enabled;
-    enabled.disabled = !this.points.length && !this.domain;
+    enabled.disabled = (!this.points.length && !this.domain) || Boolean(this.unsupported && !this.enabled);
+    if (this.unsupported && !this.enabled) {
+      readout.textContent = this.unsupported;
+      return;
+    }
     const sel = this.points[this.selected];
     readout.textContent = sel
       ? `point ${this.selected + 1}/${this.points.length}: |∇v| ${fmt(sel[0])}, factor ${sel[1].toFixed(3)}`
