@@ -138,6 +138,9 @@ class SliceLink:
     async def close(self) -> None:
         for t in self.tasks:
             t.cancel()
+        # Wait for them to end (one may be converting a frame in a thread): a task left pending
+        # when the loop closes is "destroyed but pending".
+        await asyncio.gather(*self.tasks, return_exceptions=True)
         self.tasks = []
         for v in self.views.values():
             for step in (v.sub.close() if v.sub else None, self.client.delete_scene(v.scene_id) if v.scene_id else None):
