@@ -102,6 +102,22 @@ def test_gl_cones_and_rays_with_a_cut_equal_their_float64_twins(renderer, phanto
     assert np.abs(np.exp(-want) - np.exp(-DenseLight(p["vol"], p["tf"]).shadow_ray_depth(x, ray))).max() > 0.1
 
 
+def test_a_scene_cut_has_unit_normals_and_finite_coverage():
+    """Clip planes of any valid normal, however small: the cut is the same half-space, its coverage finite."""
+    from volserve.light.geometry import CacheGrid, scene_cut
+    from volserve.render.options import RenderOptions
+    from volserve.volume.synthetic import make_synthetic
+    vol = make_synthetic({"kind": "sphere", "size": 16})
+    for plane in ([0, 0, 1e-300, 0.0], [0, 0, 1e-300, 1e-5], [0, 3.0, 4.0, 1.0]):
+        opts = RenderOptions.from_json({"clip_planes": [plane]})
+        cut = scene_cut(opts, vol, np.eye(3))
+        n = np.asarray(cut.planes[0][:3])
+        assert abs(np.linalg.norm(n) - 1) < 1e-12
+        cov = cut.coverage(CacheGrid((8, 8, 8), tuple(vol.extent)))
+        assert np.isfinite(cov).all() and (cov >= 0).all() and (cov <= 1).all()
+    assert scene_cut(RenderOptions.from_json({}), vol, np.eye(3)) is None
+
+
 def _lut_uniforms(p) -> tuple:
     """The classification uniforms a planner gives a shadow-ray cache for the phantom's TF."""
     from volserve.render.plan import VolumeMeta

@@ -52,7 +52,7 @@ def test_table_is_the_one_source_of_renderer_names_and_forms():
     for entry in RENDERERS.values():
         assert set(entry.compositing) <= set(COMPOSITING) and entry.description
         assert entry.to_json() == {"name": entry.name, "description": entry.description,
-                                   "compositing": list(entry.compositing)}
+                                   "compositing": list(entry.compositing), "features": list(entry.features)}
 
 
 def test_make_plan_reads_render_renderer():

@@ -228,9 +228,10 @@ def test_empty_space_skipping_is_exact(renderer, case):
 
 
 @pytest.mark.parametrize("planes", [[[1, 0, 0, 2.0]], [[1, 0, 0, 2.0], [0, -1, 1, 3.0]],
-                                    [[1, 0, 0, 9.0]] * 6])
+                                    [[1, 0, 0, 9.0]] * 6, [[1e-300, 0, 0, 2e-300]]])
 def test_clip_planes_and_crop_match_reference(renderer, planes):
-    """One plane is its own case: GL treats a 1-element uniform array as a plain vec4."""
+    """One plane is its own case: GL treats a 1-element uniform array as a plain vec4. A normal of
+    1e-300 is valid and the same half-space as a unit one: it must not vanish in float32."""
     vol = ball()
     sc = scene(vol, ramp_tf(0.0, 1.0), clip_planes=planes,
                crop={"min": [0.1, 0.0, 0.2], "max": [1.0, 0.8, 1.0]})

@@ -129,13 +129,14 @@ class Cut:
 
 def scene_cut(opts, volume, rotation: np.ndarray) -> Cut | None:
     """The scene's :class:`Cut` (``rotation`` = Rᵀ into the volume frame), None when nothing is cut."""
-    from ..render.geometry import box_bounds
+    from ..render.geometry import box_bounds, unit_plane
     if opts.crop is None and not opts.clip_planes:
         return None
     lo, hi = box_bounds(volume.extent, opts.crop)
     r = np.asarray(rotation, dtype=np.float64)
-    planes = tuple((*map(float, r @ np.asarray(p[:3], dtype=np.float64)), float(p[3])) for p in opts.clip_planes)
-    return Cut(tuple(map(float, lo)), tuple(map(float, hi)), planes)  # type: ignore[arg-type]
+    # Unit normals (render/geometry.py unit_plane): a cell's width along n is then never 0.
+    planes = [unit_plane(r @ np.asarray(p[:3], dtype=np.float64), p[3]) for p in opts.clip_planes]
+    return Cut(tuple(map(float, lo)), tuple(map(float, hi)), tuple(planes))  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)

@@ -22,3 +22,15 @@ def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """The eight corners (8, 3), corner i taking hi on axis a where bit a of i is set."""
     bits = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1
     return np.where(bits == 1, hi[None, :], lo[None, :])
+
+
+def unit_plane(normal, d: float) -> tuple[float, float, float, float]:
+    """The half-space ``n·p + d >= 0`` with a unit normal: the same points, and a normal that
+    survives float32 (a valid normal may be 1e-300 long). ``d`` may overflow to ±inf: a plane at
+    infinity, keeping everything or nothing."""
+    n = np.asarray(normal, dtype=np.float64)
+    big = float(np.abs(n).max())             # first by the largest component: |n|² cannot underflow
+    with np.errstate(over="ignore"):
+        n, d = n / big, np.float64(d) / big
+        norm = float(np.linalg.norm(n))
+        return (*map(float, n / norm), float(d / norm))  # type: ignore[return-value]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..volume import Volume
-from .geometry import box_bounds
+from .geometry import box_bounds, unit_plane
 from .lighting import WorldLight, world_lights
 from .scene import Scene
 from .transfer import exact_classification, reference_step
@@ -88,8 +88,11 @@ def ray_intervals(scene: Scene, volume: Volume, o: np.ndarray, d: np.ndarray) ->
     t0 = np.minimum(ta, tb).max(axis=1)
     t1 = np.maximum(ta, tb).min(axis=1)
     t0 = np.maximum(t0, 0.0)
-    for nx, ny, nz, w in scene.render.clip_planes:
-        n = np.asarray(volume.direction, dtype=np.float64).T @ np.array([nx, ny, nz])   # o, d are in the volume frame
+    for plane in scene.render.clip_planes:
+        # o, d are in the volume frame; a unit normal, so a tiny valid one is not taken as parallel
+        *n, w = unit_plane(np.asarray(volume.direction, dtype=np.float64).T @ np.asarray(plane[:3], dtype=np.float64),
+                           plane[3])
+        n = np.asarray(n)
         nd = d @ n
         no = o @ n + w
         par = np.abs(nd) < 1e-30

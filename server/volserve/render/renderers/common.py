@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..geometry import box_bounds
+from ..geometry import box_bounds, unit_plane
 from ..lighting import world_lights
 from ...tf.model import MAX_GRADIENT_POINTS
 from ..nodes import BRICK, EmptySpaceMap, GradientField, Node, TfLut, VolumeTexture, gradient_field_scale
@@ -177,7 +177,8 @@ def clip_planes(opts: "RenderOptions", f: Feature, volume: VolumeMeta | None = N
     if opts.clip_planes:
         rt = to_volume_frame(volume)
         f.defines["N_CLIP_PLANES"] = len(opts.clip_planes)
-        f.uniforms["u_planes"] = [(*(rt @ np.asarray(p[:3], dtype=np.float64)), p[3]) for p in opts.clip_planes]
+        # unit normals: the same half-spaces, and none vanishes in float32 (render/geometry.py)
+        f.uniforms["u_planes"] = [unit_plane(rt @ np.asarray(p[:3], dtype=np.float64), p[3]) for p in opts.clip_planes]
 
 
 def background(opts: "RenderOptions") -> tuple[float, float, float, float]:
