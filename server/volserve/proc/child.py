@@ -8,6 +8,8 @@ Any engine works: an object whose public methods are the ops (``render``, ``desc
   made a GL context in its constructor keeps it current for its main-lane ops.
 * ``op_lanes``: ``{op: lane}`` for ops that run elsewhere (``{"describe": "io"}``: a slow
   file read does not hold up frames).
+* ``warm()``: run on the main lane right after the child says ready, before its first request
+  (which queues meanwhile): compiles and first-use costs paid at start.
 
 An op that wants to report progress or check for cancellation is marked
 :func:`with_request`; it then receives ``request=`` (a :class:`Request`)::
@@ -142,9 +144,22 @@ class ChildServer:
                 t.start()
                 threads.append(t)
         threading.Thread(target=self._read, name="pipe-reader", daemon=True).start()
+        self._warm()
         self._lane(wire.MAIN_LANE)
         for t in threads:  # stop: let the other lanes finish what they run (the parent kills if it hangs)
             t.join()
+
+    def _warm(self) -> None:
+        """The engine's optional ``warm()`` on the main lane before its first request (which queues
+        meanwhile): compiles and first-use costs paid at start, not by the first person. A failure
+        is logged, never fatal: the requests would pay the same costs themselves."""
+        warm = getattr(self.engine, "warm", None)
+        if not callable(warm):
+            return
+        try:
+            warm()
+        except Exception:  # noqa: BLE001 - the engine still serves; its first request redoes the work
+            log.warning("engine warm-up failed:\n%s", traceback.format_exc())
 
     def _read(self) -> None:
         while True:

@@ -73,6 +73,21 @@ class Engine:
             self.renderer.cache.drop_volume(old.version)
         return vol
 
+    def warm(self) -> None:
+        """Compile what every first frame needs, before any request: the OpenCL kernels (histogram,
+        min-max bricks, empty-space map), the default ray-cast program and the JPEG encoder, on a
+        tiny synthetic volume whose resources are dropped after. The child runs this on its main
+        lane right after saying ready (proc/child.py), so requests queue behind it, and the first
+        ``volume.open`` after a start or a restart does not pay for the compiles."""
+        from ..volume.description import describe_volume
+        from ..volume.synthetic import make_synthetic
+        from .camera import framing_camera
+        vol = make_synthetic({"kind": "sphere", "size": 8})
+        tf = describe_volume(vol)["default_tf"]
+        rgba = self.renderer.render(Scene.from_json({"tf": tf}, default_camera=framing_camera(vol.extent)), vol, 8, 8)
+        encode_frame(rgba, "jpeg")
+        self.renderer.cache.drop_volume(vol.version)
+
     def describe(self, volume: dict) -> dict:
         """``{info, extent, nbytes, default_tf}`` of ``{key, spec}`` (io lane); the volume stays
         loaded for the renders that follow, so the gateway never reads voxels."""
