@@ -74,7 +74,17 @@ def test_a_raw_file_asks_for_its_layout(app, monkeypatch, tmp_path):
     assert asked == ["64 64 64 u1"] and "24×20×16 u2" in app.root.title()
 
 
-def test_cancel_an_upload(app, tmp_path, artifacts_dir):
+def test_cancel_an_upload(app, tmp_path, artifacts_dir, monkeypatch):
+    import time
+
+    import volserve_client.client as client_module
+    stream = client_module._stream_chunks
+
+    def slow(files, chunk):   # ~20 ms a chunk: the upload outlasts the click however fast the machine
+        for piece in stream(files, chunk):
+            time.sleep(0.02)
+            yield piece
+    monkeypatch.setattr(client_module, "_stream_chunks", slow)
     big = tmp_path / "big.npy"
     np.save(big, np.zeros((96, 512, 512), dtype=np.uint16))          # 48 MiB
     app.upload_files([big])

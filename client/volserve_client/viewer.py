@@ -482,6 +482,10 @@ class Link:
 
     async def _close(self) -> None:
         self._stopping = True
+        try:                           # its frame tasks end before the loop does
+            await asyncio.wait_for(self.slices.close(), 5)
+        except Exception:  # noqa: BLE001 - a connection already gone: nothing left to tidy
+            pass
         if self.client is not None:
             await self.client.close()
 
