@@ -37,3 +37,30 @@ def test_a_fixed_cost_per_band_does_not_shrink_bands_to_one_row():
     bands, total = _draw(fixed, per_row, height)
     whole = fixed + per_row * height
     assert bands < 15 and total < 3 * whole, (bands, total, whole)
+
+
+def test_bands_over_background_do_not_grow_into_the_dense_rest_of_the_frame():
+    """Rows differ many times in cost: 150 background rows nearly free, then dense rows. Sized by the
+    background bands alone, the next band took 480 rows (1 s of worker time on aneurism 1024x821, which
+    a drag starting then waited for); now no band is more than a sixteenth of the frame, and once the
+    engine knows the rate of a whole still, no row is taken for cheaper than its average."""
+    height, budget = 821, 0.05
+
+    def cost(y0: int, y1: int) -> float:
+        return sum(0.00005 if y < 150 else 0.002 for y in range(y0, y1))
+
+    for s_per_sample in (None, 0.0014):     # before and after the engine learned a whole still's rate
+        job = StillJob("j", "jpeg", 1024, height)
+        worst = 0.0
+        while not job.done:
+            spent = 0.0
+            while not job.done:
+                rows = job.next_rows(budget - spent, s_per_sample, 1.0)
+                t = cost(*rows)
+                worst = max(worst, t)
+                job.advance(rows, t)
+                spent += t
+                if budget - spent < job.row_s * max(1, job.last_rows) * 0.5:
+                    break
+        assert worst <= 0.11, (s_per_sample, worst)
+        assert job.bands <= 60, job.bands

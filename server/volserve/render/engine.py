@@ -124,7 +124,8 @@ class Engine:
                                    read=RowReader(self.renderer, fmt))
         step = scene.render.for_quality(interactive).step
         samples = samples_bound(out.width, out.height, vol.dims, vol.spacing, step)
-        self._learn(samples, out.render_s)
+        if not interactive:
+            self._learn(samples, out.render_s)
         return self._encode(out, fmt, int(req.get("quality", 90)), samples, time.perf_counter() - t0 - out.render_s
                             - out.readback_s)
 
@@ -143,10 +144,10 @@ class Engine:
             elapsed = time.perf_counter() - t0
             rows = job.next_rows(budget - elapsed, self.s_per_sample, per_row)
             tb = time.perf_counter()
-            before = job.out.render_s
+            built = sum(self.renderer.cache.builds.values())
             self.renderer.render(scene, vol, width, height, rows=rows, read=RowReader(self.renderer, fmt, rows, job.out))
             job.advance(rows, time.perf_counter() - tb)
-            self._learn(per_row * (rows[1] - rows[0]), job.out.render_s - before)
+            job.built = job.built or sum(self.renderer.cache.builds.values()) != built
             left = budget - (time.perf_counter() - t0)
             if job.done or job.row_s is None or left < job.row_s * max(1, job.last_rows) * 0.5:
                 break
@@ -156,6 +157,10 @@ class Engine:
                     "render_ms": round(job.out.render_s * 1e3, 3), "readback_ms": round(job.out.readback_s * 1e3, 3),
                     "encode_ms": 0.0}, b""
         self.stills.drop(job.id)
+        # A whole still's rate, not a band's: rows differ many times in cost (stills.py next_rows);
+        # not one whose bands built resources (their time says nothing about the next still).
+        if not job.built and job.out.render_s > 0:
+            self._rate(job.out.render_s / (per_row * height))
         header, payload = self._encode(job.out, fmt, int(req.get("quality", 90)),
                                        samples_bound(width, height, vol.dims, vol.spacing, step), 0.0)
         header["part"] = {"job": job.id, "rows_done": height, "rows": height, "done": True, "parts": job.parts,
@@ -177,7 +182,6 @@ class Engine:
             scene = self.scene({**parts, "render": render}, req["versions"])
         out = self.renderer.render(scene, vol, width, height, interactive=True, read=RowReader(self.renderer, fmt))
         samples = samples_bound(out.width, out.height, vol.dims, vol.spacing, scene.render.for_quality(True).step)
-        self._learn(samples, out.render_s)
         header, payload = self._encode(out, fmt, int(req.get("quality", 90)), samples,
                                        time.perf_counter() - t0 - out.render_s - out.readback_s)
         header.update(preview=True, lod={"rung": rung},
@@ -200,15 +204,20 @@ class Engine:
         return header, payload
 
     def _learn(self, samples: int, seconds: float) -> None:
-        """Seconds per sample, a moving average over frames and bands (sizes the first band of a still).
+        """Seconds per bound sample of still-quality work, a moving average over one-shot still frames
+        and whole progressive stills (it floors a still's band sizes and decides on its preview).
 
-        Frames that built resources (a program compiled, a volume uploaded) are left out: their
+        Interactive frames, previews and single bands are left out: adaptive steps and coarse scales
+        make their samples cheaper than a still's, and a band's rows may be background, nearly free.
+        Frames that built resources (a program compiled, a volume uploaded) are left out too: their
         time says nothing about the next frame's."""
         builds = sum(self.renderer.cache.builds.values())
         fresh, self._builds_seen = builds != self._builds_seen, builds
         if samples <= 0 or seconds <= 0 or fresh:
             return
-        rate = seconds / samples
+        self._rate(seconds / samples)
+
+    def _rate(self, rate: float) -> None:
         self.s_per_sample = rate if self.s_per_sample is None else 0.7 * self.s_per_sample + 0.3 * rate
 
     def drop_job(self, job_id: str) -> bool:

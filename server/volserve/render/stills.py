@@ -41,6 +41,10 @@ MAX_JOB_BYTES = 768 << 20
 FIRST_BAND_FRACTION = 1 / 32
 #: A band grows at most this much over the previous one (per-row cost varies across the image).
 MAX_GROWTH = 4.0
+#: A band is at most this fraction of the frame: rows differ many times in cost (background rows
+#: are nearly free), so bands measured over background let the next one grow into dense rows; a
+#: sixteenth of aneurism's 1024x821 still is ~0.1 s of its densest rows on this CPU.
+MAX_BAND_FRACTION = 1 / 16
 #: Bands are at least this many rows and end on GL rows that are multiples of it (llvmpipe shades
 #: 4-row stamps). Measured on aneurism 1024x821 (6 runs, GL-aligned bands, median ratio to the
 #: one-shot frame on this shared 2-core CPU): 4 rows 0.90, 8 rows 0.92, 16 rows 0.82, 32 rows 1.12,
@@ -64,6 +68,8 @@ class StillJob:
     last_rows: int = 0
     #: (rows, seconds) of the last two bands, for the fixed + per-row fit
     history: list = field(default_factory=list)
+    #: a band built resources (a program, a target): the still's time is no rate to learn
+    built: bool = False
     started: float = field(default_factory=time.perf_counter)
 
     def __post_init__(self) -> None:
@@ -79,12 +85,21 @@ class StillJob:
 
     def next_rows(self, budget_s: float, s_per_sample: float | None, samples_per_row: float) -> tuple[int, int]:
         """The next band ``[y0, y1)``: as many rows as ``budget_s`` should take (at least one)."""
+        # A row costs at least the average row of a whole still (s_per_sample: the engine learns it
+        # from finished stills): the bands measured so far may be background rows, nearly free, and
+        # sizing the next band by them alone gave it the dense rest of the frame (672 of aneurism's
+        # 821 rows, 1 s of worker time that a drag starting then waited for).
+        floor = s_per_sample * samples_per_row if s_per_sample else 0.0
+        cap = self.height * MAX_BAND_FRACTION
         fit = self.band_cost()
         if fit is not None:
             fixed, per_row = fit
+            per_row = max(per_row, floor)
             rows = max((budget_s - fixed) / per_row, fixed / per_row)
+            rows = min(rows, max(1, self.last_rows) * MAX_GROWTH)
+            cap = max(cap, fixed / per_row)      # never so thin that the fixed part is over half
         elif self.row_s is not None and self.row_s > 0:
-            rows = budget_s / self.row_s
+            rows = budget_s / max(self.row_s, floor)
             rows = min(rows, max(1, self.last_rows) * MAX_GROWTH)
             if rows < BAND_ALIGN and self.last_rows <= 2 * BAND_ALIGN:
                 # the thinnest band overruns the budget: alternate one and two of them for the fit
@@ -93,6 +108,7 @@ class StillJob:
             rows = budget_s / max(s_per_sample * samples_per_row, 1e-9)
         else:
             rows = self.height * FIRST_BAND_FRACTION
+        rows = min(rows, cap)
         y0 = self.next_row
         y1 = min(self.height, y0 + max(BAND_ALIGN, int(math.floor(rows))))
         # Snap the band's end to a GL row (counted from the bottom) that is a multiple of BAND_ALIGN.
