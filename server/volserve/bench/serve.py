@@ -45,6 +45,52 @@ import urllib.request
 from pathlib import Path
 
 
+class FrameLog:
+    """A subscription read in the background: ``frames`` = [(arrival time, header)], and waits for
+    the next frame or for one matching a predicate that raise the reader's error (frames.error)
+    instead of waiting silently."""
+
+    def __init__(self, sub) -> None:
+        self.frames: list[tuple[float, dict]] = []
+        self._got = asyncio.Event()
+        self.task = asyncio.ensure_future(self._read(sub))
+
+    async def _read(self, sub) -> None:
+        async for f in sub:
+            self.frames.append((time.perf_counter(), f.header))
+            self._got.set()
+
+    async def _wait(self, timeout: float) -> bool:
+        """Until a frame arrives (True) or ``timeout`` passes (False); the reader's end raises."""
+        waiter = asyncio.ensure_future(self._got.wait())
+        done, _ = await asyncio.wait({waiter, self.task}, timeout=max(0.0, timeout),
+                                     return_when=asyncio.FIRST_COMPLETED)
+        waiter.cancel()
+        if self.task in done:
+            self.task.result()
+            raise RuntimeError("the frame stream ended")
+        return bool(done)
+
+    async def next(self, timeout: float = 600) -> None:
+        """The next frame."""
+        self._got.clear()
+        if not await self._wait(timeout):
+            raise TimeoutError(f"no frame in {timeout} s")
+
+    async def until(self, pred, timeout: float = 600) -> None:
+        """Until some frame's header satisfies ``pred``."""
+        deadline = time.perf_counter() + timeout
+        while not any(pred(h) for _, h in self.frames):
+            self._got.clear()
+            if any(pred(h) for _, h in self.frames):
+                break
+            if not await self._wait(deadline - time.perf_counter()):
+                raise TimeoutError(f"no such frame in {timeout} s")
+
+    def cancel(self) -> None:
+        self.task.cancel()
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -147,28 +193,8 @@ async def _drag(url: str, volume: dict, width: int, height: int, drag_s: float =
         vol = await c.open_volume(**volume)
         scene = await c.create_scene(vol)
         cam = dict(scene.scene["camera"])
-        sub = await c.subscribe(scene, width, height, format="jpeg")
-        frames: list[tuple[float, dict]] = []
-        got = asyncio.Event()
-
-        async def reader() -> None:
-            async for f in sub:
-                frames.append((time.perf_counter(), f.header))
-                got.set()
-
-        task = asyncio.ensure_future(reader())
-
-        async def wait_frame(timeout: float = 600) -> None:
-            """The next frame, or the reader's error (frames.error) instead of a silent wait."""
-            got.clear()
-            waiter = asyncio.ensure_future(got.wait())
-            done, _ = await asyncio.wait({waiter, task}, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
-            waiter.cancel()
-            if task in done:
-                task.result()
-                raise RuntimeError("the frame stream ended")
-            if not done:
-                raise TimeoutError(f"no frame in {timeout} s")
+        log = FrameLog(await c.subscribe(scene, width, height, format="jpeg"))
+        frames, wait_frame = log.frames, log.next
 
         while not frames:
             await wait_frame()
@@ -209,7 +235,7 @@ async def _drag(url: str, volume: dict, width: int, height: int, drag_s: float =
                 await wait_frame(5)
             except TimeoutError:
                 pass
-        task.cancel()
+        log.cancel()
         drag = [(t, h) for t, h in frames[n_before:]
                 if (h.get("version") or 0) >= (first_drag_version or 0) and t <= t_release + 0.5]
         in_drag = [(t, h) for t, h in drag if t <= t_release]
@@ -333,32 +359,8 @@ async def _job(url: str, volume: dict, seconds: float, repeat: int, width: int =
         pos = list(cam["position"])
         r = math.hypot(pos[0], pos[2])
         angle = math.atan2(pos[0], pos[2])
-        sub = await c.subscribe(scene, width, height, format="jpeg")
-        frames: list[tuple[float, dict]] = []
-        got = asyncio.Event()
-
-        async def reader() -> None:
-            async for f in sub:
-                frames.append((time.perf_counter(), f.header))
-                got.set()
-
-        task = asyncio.ensure_future(reader())
-
-        async def until_frame(pred, timeout: float = 600) -> None:
-            deadline = time.perf_counter() + timeout
-            while not any(pred(h) for _, h in frames):
-                got.clear()
-                if any(pred(h) for _, h in frames):
-                    break
-                waiter = asyncio.ensure_future(got.wait())
-                done, _ = await asyncio.wait({waiter, task}, timeout=max(0.0, deadline - time.perf_counter()),
-                                             return_when=asyncio.FIRST_COMPLETED)
-                waiter.cancel()
-                if task in done:
-                    task.result()
-                    raise RuntimeError("the frame stream ended")
-                if not done:
-                    raise TimeoutError(f"no such frame in {timeout} s")
+        log = FrameLog(await c.subscribe(scene, width, height, format="jpeg"))
+        frames, until_frame = log.frames, log.until
 
         render_pid = None
         if server_pid is not None:
@@ -442,7 +444,7 @@ async def _job(url: str, volume: dict, seconds: float, repeat: int, width: int =
                 except Exception:   # noqa: BLE001 - the bench's row matters more than the clean-up
                     pass
         phases.append({"phase": "without", "repeat": repeat, **await orbit()})
-        task.cancel()
+        log.cancel()
 
     def med(phase: str, key: str, sub_key: str | None = None):
         vals = [(p[key] or {}).get(sub_key) if sub_key else p[key] for p in phases if p["phase"] == phase]
