@@ -3,6 +3,7 @@
 // (proto/README.md). The x range and the curve drawn are the server's tf.sample answer
 // (gradient_opacity: {domain, values, factor, volume}); the page evaluates nothing itself.
 // A part of the TF editor (tfeditor.js): its edits go out with the TF.
+import { canvasBox, eventPos, plotArea } from './canvasbox.js';
 
 const HIT_RADIUS = 8; // CSS px around a point that grabs it
 const PAD = { l: 6, r: 6, t: 6, b: 14 };
@@ -97,15 +98,8 @@ export class GradientOpacityEditor {
   }
 
   // -- geometry ---------------------------------------------------------------------
-  _box() {
-    const c = this.canvas;
-    const r = c.getBoundingClientRect();
-    return { left: r.left + c.clientLeft, top: r.top + c.clientTop, width: c.clientWidth, height: c.clientHeight };
-  }
-  _plot() {
-    const r = this._box();
-    return { x0: PAD.l, y0: PAD.t, w: Math.max(1, r.width - PAD.l - PAD.r), h: Math.max(1, r.height - PAD.t - PAD.b) };
-  }
+  _box() { return canvasBox(this.canvas); }
+  _plot() { return plotArea(this.canvas, PAD); }
   /** CSS px of (|grad v|, factor). */
   toScreen(g, f) {
     const p = this._plot();
@@ -117,10 +111,7 @@ export class GradientOpacityEditor {
     const hi = this.domain ? this.domain[1] : 1;
     return [clamp01((sx - p.x0) / p.w) * hi, clamp01(1 - (sy - p.y0) / p.h)];
   }
-  _eventPos(e) {
-    const r = this._box();
-    return [e.clientX - r.left, e.clientY - r.top];
-  }
+  _eventPos(e) { return eventPos(this.canvas, e); }
   _hit(sx, sy) {
     let best = -1;
     let bestD = HIT_RADIUS;

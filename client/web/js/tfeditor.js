@@ -5,6 +5,7 @@
 
 import { GradientOpacityEditor } from './gradientopacity.js';
 import { TfSampler } from './tfsample.js';
+import { canvasBox, eventPos, plotArea } from './canvasbox.js';
 
 const HIT_RADIUS = 8; // CSS px around a control point that grabs it
 const PAD = { l: 6, r: 6, t: 8, b: 16 }; // CSS px: room for the points and the axis labels
@@ -154,16 +155,8 @@ export class TFEditor {
   }
 
   // -- geometry ---------------------------------------------------------------------
-  /** The canvas's drawing area in CSS px: inside its border, where the bitmap is shown 1:1. */
-  _box() {
-    const c = this.canvas;
-    const r = c.getBoundingClientRect();
-    return { left: r.left + c.clientLeft, top: r.top + c.clientTop, width: c.clientWidth, height: c.clientHeight };
-  }
-  _plot() {
-    const r = this._box();
-    return { x0: PAD.l, y0: PAD.t, w: Math.max(1, r.width - PAD.l - PAD.r), h: Math.max(1, r.height - PAD.t - PAD.b) };
-  }
+  _box() { return canvasBox(this.canvas); }
+  _plot() { return plotArea(this.canvas, PAD); }
   _toScreen(x, a) {
     const p = this._plot();
     const [lo, hi] = this.domain;
@@ -175,10 +168,7 @@ export class TFEditor {
     const t = clamp01((sx - p.x0) / p.w);
     return [lo + t * (hi - lo), clamp01(1 - (sy - p.y0) / p.h)];
   }
-  _eventPos(e) {
-    const r = this._box();
-    return [e.clientX - r.left, e.clientY - r.top];
-  }
+  _eventPos(e) { return eventPos(this.canvas, e); }
   // The curve shows opacity with opacity_scale applied (as tf.sample gives it); a handle sits
   // on the curve, so its height is the point's opacity times the scale.
   _shown(a) { return clamp01(a * (this.opacityScale > 0 ? this.opacityScale : 1)); }
